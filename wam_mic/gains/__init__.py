@@ -1,0 +1,21 @@
+"""Impedance gains from LQR on the unit-mass double integrator (Eq. 1-4 of the paper)."""
+
+from wam_mic.gains.lqr import (
+    LQRSolution,
+    discrete_lqr_gains,
+    double_integrator,
+    finite_horizon_gains,
+    lqr_gains,
+    lqr_gains_diagonal,
+    solve_lqr,
+)
+
+__all__ = [
+    "LQRSolution",
+    "discrete_lqr_gains",
+    "double_integrator",
+    "finite_horizon_gains",
+    "lqr_gains",
+    "lqr_gains_diagonal",
+    "solve_lqr",
+]

@@ -1,0 +1,197 @@
+"""LQR gains for the unit-mass 3-D double integrator, Eq. (1)-(4) of Silvério et al. (2018).
+
+The state is the tracking error ``xi = [x; xd]`` (shape (6,), [m, m/s]) and the command the
+acceleration ``u`` (shape (3,), [m/s^2]); the unit mass makes ``u`` a force in [N]. The optimal
+feedback ``u = [K_P K_V] (xi_des - xi)`` gives the stiffness ``K_P`` [N/m] and the damping
+``K_V`` [N s/m] of a Cartesian impedance controller.
+
+Functions here take and return plain NumPy arrays.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import scipy.linalg
+
+from wam_mic._validate import finite_array, positive_scalar
+from wam_mic.errors import InputError, NotSPDError
+
+N_DOF = 3  # Cartesian translational degrees of freedom, M in the paper
+N_STATE = 2 * N_DOF  # position and velocity, N in the paper
+
+
+class LQRSolution(NamedTuple):
+    """An infinite-horizon LQR solution."""
+
+    K_P: np.ndarray
+    """Stiffness, shape (3, 3), [N/m] (unit mass: [1/s^2])."""
+    K_V: np.ndarray
+    """Damping, shape (3, 3), [N s/m] (unit mass: [1/s])."""
+    P: np.ndarray
+    """Riccati solution, shape (6, 6): the cost-to-go from error ``xi0`` is ``xi0' P xi0``."""
+
+
+def double_integrator(dt: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The unit-mass double integrator ``(A, B)``, shapes (6, 6) and (6, 3).
+
+    With ``dt`` = None the continuous system of Eq. (1); with a sample time ``dt`` [s] its exact
+    zero-order-hold discretisation ``A_d = [[I, dt I], [0, I]]``, ``B_d = [[dt^2/2 I], [dt I]]``.
+    """
+    eye, zero = np.eye(N_DOF), np.zeros((N_DOF, N_DOF))
+    if dt is None:
+        return np.block([[zero, eye], [zero, zero]]), np.vstack([zero, eye])
+    dt = positive_scalar(dt, "dt")
+    return np.block([[eye, dt * eye], [zero, eye]]), np.vstack([0.5 * dt**2 * eye, dt * eye])
+
+
+def _check_spd(matrix, field: str, size: int) -> np.ndarray:
+    """Return ``matrix`` as a float array after checking it is a symmetric positive-definite
+    ``(size, size)`` matrix; raise :class:`NotSPDError` naming ``field`` otherwise."""
+    matrix = finite_array(matrix, field, ndim=2)
+    if matrix.shape != (size, size):
+        raise InputError(f"{field}: expected shape ({size}, {size}), got {matrix.shape}")
+    scale = max(float(np.max(np.abs(matrix))), np.finfo(float).tiny)
+    if np.max(np.abs(matrix - matrix.T)) > 1e-10 * scale:
+        raise NotSPDError(f"{field}: not symmetric")
+    try:
+        np.linalg.cholesky(matrix)
+    except np.linalg.LinAlgError:
+        eig_min = float(np.min(np.linalg.eigvalsh(0.5 * (matrix + matrix.T))))
+        raise NotSPDError(
+            f"{field}: not positive definite (smallest eigenvalue {eig_min:.3g})"
+        ) from None
+    return matrix
+
+
+def _is_diagonal(matrix: np.ndarray) -> bool:
+    return not np.any(matrix - np.diag(np.diag(matrix)))
+
+
+def lqr_gains_diagonal(q_pos, q_vel, r) -> tuple[np.ndarray, np.ndarray]:
+    """Closed-form LQR gains for diagonal penalties, per axis and vectorised over any batch.
+
+    For one axis of the double integrator with cost ``q_pos e^2 + q_vel ed^2 + r u^2`` the
+    algebraic Riccati equation solves exactly to
+
+        k_P = sqrt(q_pos / r),    k_V = sqrt(q_vel / r + 2 k_P).
+
+    Args:
+        q_pos: position penalties, shape (..., 3), > 0 [1/m^2].
+        q_vel: velocity penalties, shape (..., 3), > 0 [s^2/m^2].
+        r: effort penalties, shape (..., 3), > 0 [s^4/m^2].
+
+    Returns:
+        ``(k_P, k_V)``: the diagonals of ``K_P`` and ``K_V``, each of the broadcast shape (..., 3).
+    """
+    q_pos, q_vel, r = (finite_array(v, name) for v, name in ((q_pos, "q_pos"), (q_vel, "q_vel"), (r, "r")))
+    for value, name in ((q_pos, "q_pos"), (q_vel, "q_vel"), (r, "r")):
+        if np.any(value <= 0.0):
+            raise NotSPDError(f"{name}: every diagonal penalty must be > 0 (got min {value.min():.3g})")
+    k_P = np.sqrt(q_pos / r)
+    k_V = np.sqrt(q_vel / r + 2.0 * k_P)
+    return k_P, k_V
+
+
+def solve_lqr(Q, R) -> LQRSolution:
+    """Infinite-horizon continuous LQR of Eq. (4) on the double integrator of Eq. (1).
+
+    Uses the exact per-axis closed form when ``Q`` and ``R`` are both diagonal and the general
+    algebraic Riccati solution (``scipy.linalg.solve_continuous_are``) otherwise.
+
+    Args:
+        Q: state penalty, shape (6, 6), symmetric positive definite.
+        R: effort penalty, shape (3, 3), symmetric positive definite.
+
+    Raises:
+        NotSPDError: ``Q`` or ``R`` is not symmetric positive definite.
+    """
+    Q = _check_spd(Q, "Q", N_STATE)
+    R = _check_spd(R, "R", N_DOF)
+    if _is_diagonal(Q) and _is_diagonal(R):
+        q, r = np.diag(Q), np.diag(R)
+        k_P, k_V = lqr_gains_diagonal(q[:N_DOF], q[N_DOF:], r)
+        # P from the same closed form: p12 = sqrt(q_pos r), p22 = sqrt(r (q_vel + 2 p12)),
+        # p11 = p12 p22 / r.
+        p12 = np.sqrt(q[:N_DOF] * r)
+        p22 = r * k_V
+        P = np.block([[np.diag(p12 * p22 / r), np.diag(p12)], [np.diag(p12), np.diag(p22)]])
+        return LQRSolution(np.diag(k_P), np.diag(k_V), P)
+    A, B = double_integrator()
+    P = scipy.linalg.solve_continuous_are(A, B, Q, R)
+    P = 0.5 * (P + P.T)
+    K = np.linalg.solve(R, B.T @ P)
+    closed_loop = A - B @ K
+    if not np.all(np.linalg.eigvals(closed_loop).real < 0.0):
+        raise InputError("Q, R: the Riccati solution does not stabilise the closed loop")
+    return LQRSolution(K[:, :N_DOF], K[:, N_DOF:], P)
+
+
+def lqr_gains(Q, R) -> tuple[np.ndarray, np.ndarray]:
+    """Stiffness and damping ``(K_P, K_V)``, each (3, 3), of the infinite-horizon LQR.
+
+    See :func:`solve_lqr` for the arguments; this drops the Riccati matrix.
+    """
+    solution = solve_lqr(Q, R)
+    return solution.K_P, solution.K_V
+
+
+def discrete_lqr_gains(Q, R, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Infinite-horizon discrete-time LQR gains for the double integrator sampled at ``dt`` [s].
+
+    Minimises ``sum_n xi_n' Q xi_n + u_n' R u_n`` under the zero-order-hold dynamics of
+    :func:`double_integrator`; ``Q`` (6, 6) and ``R`` (3, 3) are per-sample penalties. As
+    ``dt -> 0`` with ``Q dt`` and ``R dt`` in place of ``Q`` and ``R``, the gains tend to the
+    continuous ones of :func:`lqr_gains`.
+
+    Returns:
+        ``(K_P, K_V)``, each (3, 3).
+    """
+    Q = _check_spd(Q, "Q", N_STATE)
+    R = _check_spd(R, "R", N_DOF)
+    A, B = double_integrator(dt)
+    P = scipy.linalg.solve_discrete_are(A, B, Q, R)
+    K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+    return K[:, :N_DOF], K[:, N_DOF:]
+
+
+def finite_horizon_gains(Q, R, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Finite-horizon LQR of Eq. (3) by the backward Riccati recursion, for known ``Q_t, R_t``.
+
+    Minimises ``sum_{t=1}^{T} xi_t' Q_t xi_t + u_t' R_t u_t`` under the zero-order-hold dynamics
+    ``xi_{t+1} = A_d xi_t + B_d u_t`` sampled at ``dt`` [s]. With ``P_{T+1} = 0``:
+
+        K_t = (R_t + B' P_{t+1} B)^-1 B' P_{t+1} A,    P_t = Q_t + A' P_{t+1} (A - B K_t).
+
+    The last command ``u_T`` acts after the horizon, so ``K_T = 0``: Eq. (3) charges it effort
+    and nothing else.
+
+    Args:
+        Q: state penalties, shape (T, 6, 6), each symmetric positive definite.
+        R: effort penalties, shape (T, 3, 3), each symmetric positive definite.
+        dt: sample time [s].
+
+    Returns:
+        ``(K_P, K_V, P)`` with shapes (T, 3, 3), (T, 3, 3) and (T, 6, 6).
+    """
+    Q = finite_array(Q, "Q", ndim=3)
+    R = finite_array(R, "R", ndim=3)
+    if Q.shape[0] != R.shape[0]:
+        raise InputError(f"Q, R: horizon lengths differ ({Q.shape[0]} and {R.shape[0]})")
+    if Q.shape[0] < 1:
+        raise InputError("Q: the horizon must hold at least one step")
+    for t in range(Q.shape[0]):
+        _check_spd(Q[t], f"Q[{t}]", N_STATE)
+        _check_spd(R[t], f"R[{t}]", N_DOF)
+    A, B = double_integrator(dt)
+    horizon = Q.shape[0]
+    K = np.zeros((horizon, N_DOF, N_STATE))
+    P = np.zeros((horizon, N_STATE, N_STATE))
+    P_next = np.zeros((N_STATE, N_STATE))
+    for t in range(horizon - 1, -1, -1):
+        K[t] = np.linalg.solve(R[t] + B.T @ P_next @ B, B.T @ P_next @ A)
+        P[t] = Q[t] + A.T @ P_next @ (A - B @ K[t])
+        P[t] = 0.5 * (P[t] + P[t].T)
+        P_next = P[t]
+    return K[:, :, :N_DOF], K[:, :, N_DOF:], P

@@ -1,0 +1,58 @@
+"""The impedance command that every policy returns and every controller consumes."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ImpedanceCommand:
+    """Desired end-effector state and Cartesian impedance gains, Eq. (2) of the paper.
+
+    A single command has the shapes below; a batch of ``M`` commands (from a batch query) has a
+    leading axis ``M`` on every field. Positions are in the task frame (the robot's base frame,
+    libbarrett's frame 0 at the shoulder).
+    """
+
+    x_des: np.ndarray
+    """Desired EE position, shape (3,), [m]."""
+    xd_des: np.ndarray
+    """Desired EE linear velocity, shape (3,), [m/s]."""
+    K_P: np.ndarray
+    """Stiffness, shape (3, 3), [N/m] (per unit mass: [1/s^2])."""
+    K_V: np.ndarray
+    """Damping, shape (3, 3), [N s/m] (per unit mass: [1/s])."""
+    variance: np.ndarray
+    """Predictive variance of ``[x_des, xd_des]``, shape (6,), [m^2, m^2/s^2]: ``Q = diag(1/variance)``
+    for the GP policy; the diagonal of the full covariance for the GMR baseline."""
+    energy: np.ndarray
+    """Regularised kinetic energy ``diag(E) = xd_des^2 + lambda_E``, shape (3,), [m^2/s^2]
+    (per unit mass). For the GMR baseline, the energy implied by its constant ``R``."""
+
+    def __len__(self) -> int:
+        if self.x_des.ndim == 1:
+            raise TypeError("a single ImpedanceCommand has no length; only a batch has")
+        return self.x_des.shape[0]
+
+    def __getitem__(self, index) -> ImpedanceCommand:
+        """The command(s) at ``index`` of a batch."""
+        if self.x_des.ndim == 1:
+            raise TypeError("a single ImpedanceCommand cannot be indexed; only a batch can")
+        return ImpedanceCommand(
+            x_des=self.x_des[index],
+            xd_des=self.xd_des[index],
+            K_P=self.K_P[index],
+            K_V=self.K_V[index],
+            variance=self.variance[index],
+            energy=self.energy[index],
+        )
+
+    def force(self, x, xd) -> np.ndarray:
+        """Impedance force ``F = K_P (x_des - x) + K_V (xd_des - xd)``, shape (3,) [N] (or
+        (M, 3) for a batch), for the EE position ``x`` [m] and velocity ``xd`` [m/s]."""
+        x, xd = np.asarray(x, dtype=float), np.asarray(xd, dtype=float)
+        return np.einsum("...ij,...j->...i", self.K_P, self.x_des - x) + np.einsum(
+            "...ij,...j->...i", self.K_V, self.xd_des - xd
+        )
