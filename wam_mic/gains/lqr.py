@@ -85,10 +85,14 @@ def lqr_gains_diagonal(q_pos, q_vel, r) -> tuple[np.ndarray, np.ndarray]:
     Returns:
         ``(k_P, k_V)``: the diagonals of ``K_P`` and ``K_V``, each of the broadcast shape (..., 3).
     """
-    q_pos, q_vel, r = (finite_array(v, name) for v, name in ((q_pos, "q_pos"), (q_vel, "q_vel"), (r, "r")))
+    q_pos, q_vel, r = (
+        finite_array(v, name) for v, name in ((q_pos, "q_pos"), (q_vel, "q_vel"), (r, "r"))
+    )
     for value, name in ((q_pos, "q_pos"), (q_vel, "q_vel"), (r, "r")):
         if np.any(value <= 0.0):
-            raise NotSPDError(f"{name}: every diagonal penalty must be > 0 (got min {value.min():.3g})")
+            raise NotSPDError(
+                f"{name}: every diagonal penalty must be > 0 (got min {value.min():.3g})"
+            )
     k_P = np.sqrt(q_pos / r)
     k_V = np.sqrt(q_vel / r + 2.0 * k_P)
     return k_P, k_V

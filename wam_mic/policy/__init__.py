@@ -1,5 +1,6 @@
 """Policies: demonstrations in, an :class:`ImpedanceCommand` per query out."""
 
 from wam_mic.policy.command import ImpedanceCommand
+from wam_mic.policy.uncertainty_aware import UncertaintyAwareParameters, UncertaintyAwarePolicy
 
-__all__ = ["ImpedanceCommand"]
+__all__ = ["ImpedanceCommand", "UncertaintyAwareParameters", "UncertaintyAwarePolicy"]

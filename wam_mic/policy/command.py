@@ -25,8 +25,9 @@ class ImpedanceCommand:
     K_V: np.ndarray
     """Damping, shape (3, 3), [N s/m] (per unit mass: [1/s])."""
     variance: np.ndarray
-    """Predictive variance of ``[x_des, xd_des]``, shape (6,), [m^2, m^2/s^2]: ``Q = diag(1/variance)``
-    for the GP policy; the diagonal of the full covariance for the GMR baseline."""
+    """Predictive variance of ``[x_des, xd_des]``, shape (6,), [m^2, m^2/s^2]:
+    ``Q = diag(1/variance)`` for the GP policy; the diagonal of the full covariance for the
+    GMR baseline."""
     energy: np.ndarray
     """Regularised kinetic energy ``diag(E) = xd_des^2 + lambda_E``, shape (3,), [m^2/s^2]
     (per unit mass). For the GMR baseline, the energy implied by its constant ``R``."""

@@ -1,0 +1,126 @@
+"""A seeded synthetic demonstration of the collaborative bag-carrying task (Sec. IV-A).
+
+A stand-in for a recorded demonstration: the human hand lifts the bag along ``x3``, pauses,
+then carries it along ``x2`` towards the table, and the robot's EE, holding the bag's other
+handle, follows with a short lag. Positions are in the task frame (the robot's frame 0, at the
+shoulder), as the paper gives its hand positions. The nominal timing puts the lift's peak speed
+at ~1.5 s and the carry's at ~5.5 s, where the paper's Fig. 4 has its stiffness peaks.
+
+Human-like variability comes from a seeded generator: segment timing and amplitude, a slow
+sideways sway, and a small physiological tremor (8-12 Hz) on the hand that the bag filters out
+before it reaches the EE. The whole demonstration is finally translated so that one hand sample
+lies exactly on :data:`DEMONSTRATED_POINT`, from which the paper's p1, p2, p3 are measured.
+
+Run ``python -m wam_mic.demos.synthetic OUT.npz`` to write one.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+
+import numpy as np
+
+from wam_mic.demos.format import Demonstration
+
+DEMONSTRATED_POINT = np.array([0.9162, 0.1053, -0.1760])
+"""The demonstrated hand position [m] from which p1, p2, p3 lie 0.1, 0.2, 0.5 m along -x1."""
+
+
+@dataclass(frozen=True)
+class BagCarryingScript:
+    """Nominal hand motion of the bag-carrying task; lengths [m], times [s]."""
+
+    start: tuple[float, float, float] = (0.92, -0.20, -0.45)
+    """Hand position at rest before the lift."""
+    lift_height: float = 0.274
+    """Rise of the hand along +x3."""
+    carry_distance: float = 0.62
+    """Travel of the hand along +x2 towards the table."""
+    lift_window: tuple[float, float] = (0.5, 2.5)
+    """Start and end of the lift (minimum-jerk)."""
+    carry_window: tuple[float, float] = (3.5, 7.5)
+    """Start and end of the carry (minimum-jerk)."""
+    duration: float = 8.0
+    """Length of the demonstration."""
+    ee_offset: tuple[float, float, float] = (-0.37, 0.0, 0.0)
+    """EE position minus hand position: the span of the bag between its handles."""
+    ee_lag: float = 0.04
+    """Delay with which the EE, pulled through the bag, follows the hand."""
+    sway: float = 0.012
+    """Amplitude of the hand's slow sideways (x1) sway during the carry."""
+    tremor: float = 3e-4
+    """Amplitude of the hand's physiological tremor."""
+    timing_jitter: float = 0.08
+    """Standard deviation of each segment boundary's timing."""
+    amplitude_jitter: float = 0.03
+    """Relative standard deviation of the lift height and carry distance."""
+
+
+def _min_jerk(t: np.ndarray, start: float, end: float) -> np.ndarray:
+    """Minimum-jerk profile from 0 to 1 over [start, end], constant outside: shape of ``t``."""
+    s = np.clip((t - start) / (end - start), 0.0, 1.0)
+    return s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
+
+
+def bag_carrying_demonstration(
+    seed: int = 0, rate: float = 100.0, script: BagCarryingScript | None = None
+) -> Demonstration:
+    """Generate one demonstration of the bag-carrying task.
+
+    Args:
+        seed: seed of the variability (``numpy.random.default_rng``).
+        rate: sample rate [Hz].
+        script: the nominal motion; the defaults give ~8 s from below the table to its side.
+
+    Returns:
+        The demonstration, hand and EE in the task frame; EE velocities are central finite
+        differences of the sampled EE positions, as a recording would give them.
+    """
+    script = script or BagCarryingScript()
+    rng = np.random.default_rng(seed)
+    time = np.arange(round(script.duration * rate) + 1) / rate
+    lift = np.add(script.lift_window, rng.normal(0.0, script.timing_jitter, 2))
+    carry = np.add(script.carry_window, rng.normal(0.0, script.timing_jitter, 2))
+    height = script.lift_height * (1.0 + rng.normal(0.0, script.amplitude_jitter))
+    distance = script.carry_distance * (1.0 + rng.normal(0.0, script.amplitude_jitter))
+    sway_phase = rng.uniform(0.0, 2.0 * np.pi)
+    # Humans do not move along one axis only: some forward lean during the lift and some
+    # drop of the hand as the arm extends during the carry.
+    lean, drop = rng.normal(0.0, 0.01), rng.normal(0.0, 0.01)
+
+    def hand_path(t: np.ndarray) -> np.ndarray:
+        s_lift, s_carry = _min_jerk(t, *lift), _min_jerk(t, *carry)
+        sway = script.sway * np.sin(np.pi * s_carry + sway_phase) * np.sin(np.pi * s_carry)
+        return np.asarray(script.start) + np.stack(
+            [lean * s_lift + sway, distance * s_carry, height * s_lift + drop * s_carry], axis=-1
+        )
+
+    tremor_freq = rng.uniform(8.0, 12.0, 3)
+    tremor_phase = rng.uniform(0.0, 2.0 * np.pi, 3)
+    hand = hand_path(time) + script.tremor * np.sin(
+        2.0 * np.pi * tremor_freq * time[:, None] + tremor_phase
+    )
+    x = hand_path(time - script.ee_lag) + np.asarray(script.ee_offset)
+
+    # Pass exactly through the paper's demonstrated point, at the middle of the carry.
+    k = int(np.argmin(np.abs(time - 0.5 * (carry[0] + carry[1]))))
+    shift = DEMONSTRATED_POINT - hand[k]
+    hand, x = hand + shift, x + shift
+    xd = np.gradient(x, time, axis=0)
+    meta = f"wam_mic.demos.synthetic.bag_carrying_demonstration(seed={seed}, rate={rate})"
+    return Demonstration(time=time, hand=hand, x=x, xd=xd, meta=meta)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("out", help="NPZ file to write")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--rate", type=float, default=100.0, help="sample rate [Hz]")
+    args = parser.parse_args(argv)
+    path = bag_carrying_demonstration(args.seed, args.rate).save(args.out)
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,5 @@
+"""Learning from demonstrations: the GP of the proposed approach and the GMM of the baseline."""
+
+from wam_mic.learning.gp import GaussianProcess, GPFitResult
+
+__all__ = ["GPFitResult", "GaussianProcess"]

@@ -1,0 +1,264 @@
+"""Exact Gaussian Process regression with the squared-exponential kernel of Eq. (5)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import scipy.linalg
+import scipy.optimize
+from scipy.spatial.distance import cdist
+
+from wam_mic._validate import finite_array, positive_scalar
+from wam_mic.errors import InputError, NotFittedError
+
+MeanKind = Literal["zero", "constant"]
+
+# Bounds of the hyperparameter search, in the hyperparameters' own units.
+_BOUNDS = {
+    "length_scale": (1e-4, 1e3),
+    "signal_variance": (1e-8, 1e4),
+    "noise_variance": (1e-10, 1e2),
+}
+
+
+@dataclass(frozen=True)
+class GPFitResult:
+    """What :meth:`GaussianProcess.fit` did."""
+
+    length_scale: float
+    """Kernel length scale ``l`` used for prediction, [input units]."""
+    signal_variance: float
+    """Kernel output variance ``epsilon_f^2``, [output units^2]."""
+    noise_variance: float
+    """Observation noise ``epsilon_n^2`` on the diagonal, [output units^2]."""
+    log_marginal_likelihood: float
+    """``log p(Y | X)`` summed over the outputs, at the hyperparameters above."""
+    optimized: bool
+    """Whether the hyperparameters were learned by maximising the log marginal likelihood."""
+    success: bool = True
+    """For an optimised fit, whether the optimiser reported convergence."""
+    message: str = ""
+    """For an optimised fit, the optimiser's message."""
+
+
+class GaussianProcess:
+    """GP regression with the paper's squared-exponential kernel, one kernel for all outputs.
+
+    The kernel of Eq. (5) is ``k(a, b) = signal_variance * exp(-|a - b|^2 / length_scale^2)``
+    (no factor 1/2: scikit-learn's ``RBF`` length scale equals ``length_scale / sqrt(2)``),
+    with ``noise_variance`` added on the diagonal of the training covariance. Each output
+    dimension is an independent GP sharing that kernel, so the predictive covariance is the
+    diagonal of Eq. (8) and its variance, Eq. (7), is the same for every output.
+
+    The prior mean decides what the GP predicts far from the data, where the kernel vanishes
+    and the mean of Eq. (6) returns to ``m``:
+
+    - ``"zero"``: ``m = 0``, as in Eq. (6) with a zero mean function. For a desired position
+      this pulls the target towards the origin of the task frame far from the data.
+    - ``"constant"``: ``m`` = the mean of the training outputs, per output.
+    - an array of shape ``(D_out,)``: a fixed prior mean chosen by the caller.
+
+    The predictive variance far from the data tends to ``signal_variance`` whatever the mean.
+
+    Args:
+        length_scale: ``l`` > 0, [input units].
+        signal_variance: ``epsilon_f^2`` > 0, [output units^2].
+        noise_variance: ``epsilon_n^2`` > 0, [output units^2].
+        mean: ``"zero"``, ``"constant"`` or a fixed prior mean of shape (D_out,).
+    """
+
+    def __init__(
+        self,
+        length_scale: float = 0.1,
+        signal_variance: float = 0.1,
+        noise_variance: float = 1e-3,
+        mean: MeanKind | np.ndarray = "zero",
+    ) -> None:
+        self.length_scale = positive_scalar(length_scale, "length_scale")
+        self.signal_variance = positive_scalar(signal_variance, "signal_variance")
+        self.noise_variance = positive_scalar(noise_variance, "noise_variance")
+        if isinstance(mean, str):
+            if mean not in ("zero", "constant"):
+                raise InputError(f"mean: expected 'zero', 'constant' or an array, got {mean!r}")
+            self.mean: MeanKind | np.ndarray = mean
+        else:
+            self.mean = finite_array(mean, "mean", ndim=1)
+        self._X: np.ndarray | None = None
+
+    # -- kernel -------------------------------------------------------------------------------
+
+    def kernel(self, A, B) -> np.ndarray:
+        """Kernel matrix ``k(A_i, B_j)``, shape (N, M), for inputs A (N, D_in) and B (M, D_in)."""
+        return self._kernel(
+            np.atleast_2d(A), np.atleast_2d(B), self.length_scale, self.signal_variance
+        )
+
+    @staticmethod
+    def _kernel(A: np.ndarray, B: np.ndarray, length_scale: float, signal_variance: float):
+        return signal_variance * np.exp(-cdist(A, B, "sqeuclidean") / length_scale**2)
+
+    # -- fitting ------------------------------------------------------------------------------
+
+    def fit(self, X, Y, *, optimize: bool = False) -> GPFitResult:
+        """Condition the GP on training data.
+
+        Args:
+            X: training inputs, shape (T, D_in), T >= 2.
+            Y: training outputs, shape (T, D_out) (or (T,) for one output).
+            optimize: learn ``length_scale``, ``signal_variance`` and ``noise_variance`` by
+                maximising the log marginal likelihood (L-BFGS-B on their logarithms, with the
+                analytic gradient, started from the current values), and keep the result.
+
+        Returns:
+            The hyperparameters in use and the log marginal likelihood there.
+        """
+        X = finite_array(X, "X", ndim=2)
+        Y = finite_array(Y, "Y", ndim=(1, 2))
+        self._single_output = Y.ndim == 1
+        Y = Y.reshape(len(Y), -1)
+        if X.shape[0] != Y.shape[0]:
+            raise InputError(f"X, Y: lengths differ ({X.shape[0]} inputs, {Y.shape[0]} outputs)")
+        if X.shape[0] < 2:
+            raise InputError(f"X: need at least 2 samples, got {X.shape[0]}")
+        if isinstance(self.mean, np.ndarray):
+            if self.mean.shape != (Y.shape[1],):
+                raise InputError(f"mean: expected shape ({Y.shape[1]},), got {self.mean.shape}")
+            prior_mean = self.mean
+        elif self.mean == "constant":
+            prior_mean = Y.mean(axis=0)
+        else:
+            prior_mean = np.zeros(Y.shape[1])
+        residual = Y - prior_mean
+
+        result = None
+        if optimize:
+            result = self._optimize(X, residual)
+            self.length_scale, self.signal_variance, self.noise_variance = (
+                float(v) for v in np.exp(result.x)
+            )
+        K = self._kernel(X, X, self.length_scale, self.signal_variance)
+        K[np.diag_indices_from(K)] += self.noise_variance
+        L = scipy.linalg.cholesky(K, lower=True)
+        alpha = scipy.linalg.cho_solve((L, True), residual)
+        self._X, self._L, self._alpha, self._prior_mean = X, L, alpha, prior_mean
+        self._residual = residual
+        lml = self._lml_from_factor(L, residual, alpha)
+        return GPFitResult(
+            length_scale=self.length_scale,
+            signal_variance=self.signal_variance,
+            noise_variance=self.noise_variance,
+            log_marginal_likelihood=lml,
+            optimized=optimize,
+            success=True if result is None else bool(result.success),
+            message="" if result is None else str(result.message),
+        )
+
+    @staticmethod
+    def _lml_from_factor(L: np.ndarray, residual: np.ndarray, alpha: np.ndarray) -> float:
+        T, D_out = residual.shape
+        return float(
+            -0.5 * np.sum(residual * alpha)
+            - D_out * np.sum(np.log(np.diag(L)))
+            - 0.5 * D_out * T * np.log(2.0 * np.pi)
+        )
+
+    def _neg_lml_and_grad(self, log_theta: np.ndarray, X: np.ndarray, residual: np.ndarray):
+        length_scale, signal_variance, noise_variance = np.exp(log_theta)
+        sq_dist = cdist(X, X, "sqeuclidean")
+        K_f = signal_variance * np.exp(-sq_dist / length_scale**2)
+        K = K_f.copy()
+        K[np.diag_indices_from(K)] += noise_variance
+        try:
+            L = scipy.linalg.cholesky(K, lower=True)
+        except np.linalg.LinAlgError:
+            return np.inf, np.zeros(3)
+        alpha = scipy.linalg.cho_solve((L, True), residual)
+        lml = self._lml_from_factor(L, residual, alpha)
+        # d lml / d theta = 1/2 tr((alpha alpha' - D_out K^-1) dK/dtheta), theta in log space.
+        K_inv = scipy.linalg.cho_solve((L, True), np.eye(len(K)))
+        W = alpha @ alpha.T - residual.shape[1] * K_inv
+        dK = (
+            K_f * (2.0 * sq_dist / length_scale**2),  # d K / d log l
+            K_f,  # d K / d log signal_variance
+            noise_variance * np.eye(len(K)),  # d K / d log noise_variance
+        )
+        grad = np.array([0.5 * np.sum(W * d) for d in dK])
+        return -lml, -grad
+
+    def _optimize(self, X: np.ndarray, residual: np.ndarray) -> scipy.optimize.OptimizeResult:
+        names = ("length_scale", "signal_variance", "noise_variance")
+        start = np.log([getattr(self, name) for name in names])
+        bounds = [tuple(np.log(_BOUNDS[name])) for name in names]
+        return scipy.optimize.minimize(
+            self._neg_lml_and_grad,
+            np.clip(start, [b[0] for b in bounds], [b[1] for b in bounds]),
+            args=(X, residual),
+            jac=True,
+            method="L-BFGS-B",
+            bounds=bounds,
+        )
+
+    def log_marginal_likelihood(self) -> float:
+        """``log p(Y | X)`` of the fitted data at the current hyperparameters, summed over outputs.
+
+        (The value that :meth:`fit` reported.)
+        """
+        self._require_fitted()
+        return self._lml_from_factor(self._L, self._residual, self._alpha)
+
+    # -- prediction ---------------------------------------------------------------------------
+
+    @property
+    def is_fitted(self) -> bool:
+        return self._X is not None
+
+    @property
+    def n_inputs(self) -> int:
+        """Input dimension D_in of the fitted data."""
+        self._require_fitted()
+        return self._X.shape[1]
+
+    @property
+    def prior_mean(self) -> np.ndarray:
+        """The prior mean ``m`` in use, shape (D_out,): what :meth:`predict` returns far away."""
+        self._require_fitted()
+        return self._prior_mean.copy()
+
+    def _require_fitted(self) -> None:
+        if self._X is None:
+            raise NotFittedError("GaussianProcess: call fit() before predicting")
+
+    def predict(self, X) -> tuple[np.ndarray, np.ndarray]:
+        """Predictive mean, Eq. (6), and variance, Eq. (7), of the latent function.
+
+        Args:
+            X: one query of shape (D_in,) or a batch of shape (M, D_in).
+
+        Returns:
+            ``(mean, variance)``: shapes (D_out,) each for one query, (M, D_out) each for a
+            batch. The variance excludes the observation noise (it is that of ``f``, not of a
+            new noisy observation), is the same for every output, and is floored at
+            ``1e-12 * signal_variance`` against round-off so that its inverse stays finite.
+        """
+        self._require_fitted()
+        X = finite_array(X, "query", ndim=(1, 2))
+        single = X.ndim == 1
+        X = np.atleast_2d(X)
+        if X.shape[1] != self._X.shape[1]:
+            raise InputError(
+                f"query: expected input dimension {self._X.shape[1]}, got {X.shape[1]}"
+            )
+        k_star = self._kernel(X, self._X, self.length_scale, self.signal_variance)  # (M, T)
+        mean = self._prior_mean + k_star @ self._alpha
+        v = scipy.linalg.solve_triangular(self._L, k_star.T, lower=True, check_finite=False)
+        variance = np.maximum(
+            self.signal_variance - np.einsum("tm,tm->m", v, v), 1e-12 * self.signal_variance
+        )
+        variance = np.broadcast_to(variance[:, None], mean.shape).copy()
+        if self._single_output:
+            mean, variance = mean[:, 0], variance[:, 0]
+        if single:
+            return mean[0], variance[0]
+        return mean, variance

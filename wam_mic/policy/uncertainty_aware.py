@@ -1,0 +1,149 @@
+"""The proposed policy: GP desired state, Q from its uncertainty, R from the demonstrated energy."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from wam_mic._validate import finite_array, positive_scalar
+from wam_mic.errors import InputError, NotFittedError
+from wam_mic.gains.lqr import lqr_gains_diagonal
+from wam_mic.learning.gp import GaussianProcess, GPFitResult
+from wam_mic.policy.command import ImpedanceCommand
+
+PriorMean = Literal["centroid", "zero", "constant"]
+
+
+@dataclass(frozen=True)
+class UncertaintyAwareParameters:
+    """Hyperparameters of :class:`UncertaintyAwarePolicy`; defaults are the paper's (Sec. IV-A)."""
+
+    lambda_R: float = 0.1
+    """Overall effort weight of Eq. (11), [-]."""
+    lambda_E: float = 1e-4
+    """Energy regulariser of Eq. (11), [m^2/s^2]: the energy assumed where no motion is
+    predicted."""
+    length_scale: float = 0.1
+    """GP kernel length scale ``l`` of Eq. (5), [m] (of the input, the human hand position)."""
+    signal_variance: float = 0.1
+    """GP kernel variance ``epsilon_f^2`` of Eq. (5): the variance far from the data."""
+    noise_variance: float = 1e-3
+    """GP observation noise ``epsilon_n^2``."""
+    mean: PriorMean = "centroid"
+    """GP prior mean, what ``x_des`` and ``xd_des`` return to far from the demonstrations:
+    ``"centroid"`` (default) the mean demonstrated EE position and zero velocity, so an
+    unsure robot drifts softly towards the middle of its demonstrated workspace and comes to
+    rest; ``"zero"`` the paper's zero-mean GP (``x_des`` -> the task-frame origin, the
+    shoulder, far away); ``"constant"`` the mean demonstrated position and velocity."""
+
+    def __post_init__(self) -> None:
+        for name in ("lambda_R", "lambda_E", "length_scale", "signal_variance", "noise_variance"):
+            positive_scalar(getattr(self, name), name)
+        if self.mean not in ("centroid", "zero", "constant"):
+            raise InputError(f"mean: expected 'centroid', 'zero' or 'constant', got {self.mean!r}")
+
+
+class UncertaintyAwarePolicy:
+    """Uncertainty-aware minimal intervention policy of Silvério et al. (2018), Eq. (6)-(11).
+
+    A GP maps the input (the human hand position, or any ``(D_in,)`` observation) to the
+    desired EE state ``[x_des, xd_des]``. Per query:
+
+    - ``Q = Sigma^-1 = diag(1 / variance)`` (6, 6) from the six GP variances, Eq. (9);
+    - ``E = diag(xd_des^2) + lambda_E I`` and ``R = lambda_R E^-1`` (3, 3), Eq. (11);
+    - ``K_P``, ``K_V`` from the infinite-horizon LQR of Eq. (4), in closed form since both
+      penalties are diagonal.
+
+    Far from the data the variance tends to ``signal_variance`` and ``xd_des`` to zero (with
+    the default prior mean), so the gains tend to the far-field limit of
+    :meth:`far_field_gains`.
+    """
+
+    def __init__(self, parameters: UncertaintyAwareParameters | None = None, **overrides) -> None:
+        base = parameters or UncertaintyAwareParameters()
+        self.parameters = UncertaintyAwareParameters(**{**base.__dict__, **overrides})
+        self._gp: GaussianProcess | None = None
+        self.fit_result: GPFitResult | None = None
+
+    def fit(
+        self, inputs, positions, velocities, *, optimize: bool = False
+    ) -> UncertaintyAwarePolicy:
+        """Learn from demonstrations.
+
+        Args:
+            inputs: GP inputs, shape (T, D_in): the human hand position [m] in the paper.
+            positions: demonstrated EE positions, shape (T, 3), [m].
+            velocities: demonstrated EE velocities, shape (T, 3), [m/s].
+            optimize: learn the GP hyperparameters by maximum marginal likelihood instead of
+                using the given ones (see :meth:`GaussianProcess.fit`).
+
+        Returns:
+            ``self``; :attr:`fit_result` holds the GP's hyperparameters and likelihood.
+        """
+        inputs = finite_array(inputs, "inputs", ndim=2)
+        positions = finite_array(positions, "positions", ndim=2)
+        velocities = finite_array(velocities, "velocities", ndim=2)
+        for array, name in ((positions, "positions"), (velocities, "velocities")):
+            if array.shape[1] != 3:
+                raise InputError(f"{name}: expected shape (T, 3), got {array.shape}")
+            if array.shape[0] != inputs.shape[0]:
+                raise InputError(
+                    f"{name}: length {array.shape[0]} differs from inputs' {inputs.shape[0]}"
+                )
+        p = self.parameters
+        if p.mean == "centroid":
+            mean: np.ndarray | str = np.concatenate([positions.mean(axis=0), np.zeros(3)])
+        else:
+            mean = p.mean
+        gp = GaussianProcess(p.length_scale, p.signal_variance, p.noise_variance, mean=mean)
+        self.fit_result = gp.fit(inputs, np.hstack([positions, velocities]), optimize=optimize)
+        self._gp = gp
+        return self
+
+    @property
+    def gp(self) -> GaussianProcess:
+        """The fitted GP over ``[x_des, xd_des]``."""
+        if self._gp is None:
+            raise NotFittedError("UncertaintyAwarePolicy: call fit() before querying")
+        return self._gp
+
+    def __call__(self, query) -> ImpedanceCommand:
+        """Impedance command for one input of shape (D_in,) or a batch of shape (M, D_in)."""
+        mean, variance = self.gp.predict(query)
+        x_des, xd_des = mean[..., :3], mean[..., 3:]
+        energy = xd_des**2 + self.parameters.lambda_E
+        k_P, k_V = lqr_gains_diagonal(
+            1.0 / variance[..., :3], 1.0 / variance[..., 3:], self.parameters.lambda_R / energy
+        )
+        return ImpedanceCommand(
+            x_des=x_des,
+            xd_des=xd_des,
+            K_P=_diag(k_P),
+            K_V=_diag(k_V),
+            variance=variance,
+            energy=energy,
+        )
+
+    def penalties(self, query) -> tuple[np.ndarray, np.ndarray]:
+        """The LQR penalties ``(Q, R)`` at a query: shapes (6, 6) and (3, 3) (batch: leading M)."""
+        command = self(query)
+        return _diag(1.0 / command.variance), _diag(self.parameters.lambda_R / command.energy)
+
+    def far_field_gains(self) -> tuple[np.ndarray, np.ndarray]:
+        """Diagonals ``(k_P, k_V)``, each (3,), that the gains tend to far from the data.
+
+        There the variance tends to ``signal_variance`` (Sec. III-B), so ``Q -> I /
+        signal_variance``, and ``xd_des`` to the prior mean's velocity ``m_v``, so
+        ``R -> lambda_R / (m_v^2 + lambda_E)``.
+        """
+        p = self.parameters
+        m_v = self.gp.prior_mean[3:]
+        q = np.full(3, 1.0 / p.signal_variance)
+        return lqr_gains_diagonal(q, q, p.lambda_R / (m_v**2 + p.lambda_E))
+
+
+def _diag(diagonals: np.ndarray) -> np.ndarray:
+    """Diagonal matrices from diagonals of shape (..., n): shape (..., n, n)."""
+    return diagonals[..., :, None] * np.eye(diagonals.shape[-1])

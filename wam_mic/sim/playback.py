@@ -1,0 +1,83 @@
+"""What drives a simulation from outside: the human hand's playback and perturbation pulses."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from wam_mic._validate import finite_array
+from wam_mic.errors import InputError
+
+
+@dataclass(frozen=True)
+class ForcePulse:
+    """A constant external force on the EE over a time window (the paper's ``F_pert``)."""
+
+    start: float
+    """Onset time, [s]."""
+    duration: float
+    """Length of the pulse, [s], > 0."""
+    force: np.ndarray = field(default_factory=lambda: np.array([-50.0, -50.0, -50.0]))
+    """Force in the task frame, shape (3,), [N]; the paper's Fig. 5 uses [-50, -50, -50] N."""
+
+    def __post_init__(self) -> None:
+        force = finite_array(self.force, "perturbation.force", ndim=1)
+        if force.shape != (3,):
+            raise InputError(f"perturbation.force: expected 3 components, got {force.shape}")
+        if not np.isfinite(self.start) or self.start < 0.0:
+            raise InputError(f"perturbation.start: must be >= 0 s, got {self.start!r}")
+        if not np.isfinite(self.duration) or self.duration <= 0.0:
+            raise InputError(f"perturbation.duration: must be > 0 s, got {self.duration!r}")
+        object.__setattr__(self, "force", force)
+
+    def active(self, t: np.ndarray | float) -> np.ndarray:
+        """Whether the pulse acts at time(s) ``t`` [s]: the window [start, start + duration)."""
+        t = np.asarray(t)
+        return (t >= self.start) & (t < self.start + self.duration)
+
+
+def pulse_forces(pulses: tuple[ForcePulse, ...] | list[ForcePulse], t: np.ndarray) -> np.ndarray:
+    """Sum of the pulses' forces at times ``t`` (N,): shape (N, 3), [N]."""
+    total = np.zeros((len(t), 3))
+    for pulse in pulses:
+        total += pulse.active(t)[:, None] * pulse.force
+    return total
+
+
+class HandPlayback:
+    """The human hand's position over time, linearly interpolated from samples.
+
+    Before the first and after the last sample the hand holds its end position.
+
+    Args:
+        time: sample times, shape (T,), [s], strictly increasing.
+        positions: hand positions, shape (T, 3), [m].
+    """
+
+    def __init__(self, time, positions) -> None:
+        self.time = finite_array(time, "hand.time", ndim=1)
+        self.positions = finite_array(positions, "hand.positions", ndim=2)
+        if self.positions.shape != (len(self.time), 3):
+            raise InputError(
+                f"hand.positions: expected shape ({len(self.time)}, 3), got {self.positions.shape}"
+            )
+        if len(self.time) < 2 or np.any(np.diff(self.time) <= 0.0):
+            raise InputError("hand.time: need >= 2 strictly increasing samples")
+
+    @classmethod
+    def held(cls, position, duration: float) -> HandPlayback:
+        """A hand held still at ``position`` (3,) [m] for ``duration`` [s]."""
+        position = np.asarray(position, dtype=float)
+        return cls([0.0, duration], np.stack([position, position]))
+
+    @property
+    def duration(self) -> float:
+        """Time of the last sample, [s]."""
+        return float(self.time[-1])
+
+    def __call__(self, t) -> np.ndarray:
+        """Hand position(s) at time(s) ``t``: shape (3,) for a scalar, (N, 3) for (N,), [m]."""
+        t = np.asarray(t, dtype=float)
+        columns = [np.interp(t, self.time, self.positions[:, i]) for i in range(3)]
+        return np.stack(columns, axis=-1)

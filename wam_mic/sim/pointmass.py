@@ -1,0 +1,94 @@
+"""The paper's own simulation: the EE as a unit mass (a 3-D double integrator), Sec. III-A."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from wam_mic._validate import finite_array, positive_scalar
+from wam_mic.errors import InputError
+from wam_mic.policy.command import ImpedanceCommand
+from wam_mic.sim.playback import ForcePulse, HandPlayback, pulse_forces
+
+Policy = Callable[[np.ndarray], ImpedanceCommand]
+
+
+@dataclass(frozen=True)
+class PointMassRollout:
+    """Every tick of a unit-mass rollout; N ticks."""
+
+    time: np.ndarray
+    """Tick times, shape (N,), [s]."""
+    hand: np.ndarray
+    """Policy input (the human hand), shape (N, 3), [m]."""
+    x: np.ndarray
+    """EE position at the start of each tick, shape (N, 3), [m]."""
+    xd: np.ndarray
+    """EE velocity at the start of each tick, shape (N, 3), [m/s]."""
+    u: np.ndarray
+    """Impedance force (= commanded acceleration), shape (N, 3), [N]."""
+    f_ext: np.ndarray
+    """External perturbation force, shape (N, 3), [N]."""
+    command: ImpedanceCommand
+    """The policy's command at each tick (a batch of N)."""
+
+
+def simulate_pointmass(
+    policy: Policy,
+    hand: HandPlayback,
+    *,
+    dt: float = 1e-3,
+    duration: float | None = None,
+    x0=None,
+    xd0=None,
+    perturbations: Sequence[ForcePulse] = (),
+    chunk: int = 2000,
+) -> PointMassRollout:
+    """Drive a unit mass with a policy's impedance force, ``xdd = F + F_ext``.
+
+    At every tick (``dt``, 1 kHz by default) the policy is queried with the hand position and
+    its force ``F = K_P (x_des - x) + K_V (xd_des - xd)`` is held over the tick; the double
+    integrator is advanced exactly for a constant acceleration. Since the policy's input is the
+    hand alone, the commands of all ticks are evaluated in batches of ``chunk`` queries, which
+    gives the same numbers as querying tick by tick.
+
+    Args:
+        policy: maps a batch of inputs (M, 3) to an :class:`ImpedanceCommand` batch.
+        hand: the hand's playback.
+        dt: tick [s].
+        duration: simulated time [s]; the hand playback's by default.
+        x0, xd0: initial EE position [m] and velocity [m/s], shape (3,); by default the first
+            command's desired state (the robot starts where it is asked to be).
+        perturbations: external force pulses on the EE.
+    """
+    dt = positive_scalar(dt, "dt")
+    duration = hand.duration if duration is None else positive_scalar(duration, "duration")
+    time = np.arange(round(duration / dt) + 1) * dt
+    inputs = hand(time)
+    parts = [policy(inputs[i : i + chunk]) for i in range(0, len(time), chunk)]
+    command = ImpedanceCommand(
+        **{name: np.concatenate([getattr(p, name) for p in parts]) for name in parts[0].__dict__}
+    )
+    x = np.empty((len(time), 3))
+    xd = np.empty((len(time), 3))
+    x[0] = command.x_des[0] if x0 is None else _state(x0, "x0")
+    xd[0] = command.xd_des[0] if xd0 is None else _state(xd0, "xd0")
+    f_ext = pulse_forces(tuple(perturbations), time)
+    u = np.empty((len(time), 3))
+    K_P, K_V, x_des, xd_des = command.K_P, command.K_V, command.x_des, command.xd_des
+    for n in range(len(time)):
+        u[n] = K_P[n] @ (x_des[n] - x[n]) + K_V[n] @ (xd_des[n] - xd[n])
+        if n + 1 < len(time):
+            a = u[n] + f_ext[n]
+            x[n + 1] = x[n] + dt * xd[n] + 0.5 * dt**2 * a
+            xd[n + 1] = xd[n] + dt * a
+    return PointMassRollout(time=time, hand=inputs, x=x, xd=xd, u=u, f_ext=f_ext, command=command)
+
+
+def _state(value, field: str) -> np.ndarray:
+    array = finite_array(value, field, ndim=1)
+    if array.shape != (3,):
+        raise InputError(f"{field}: expected shape (3,), got {array.shape}")
+    return array
