@@ -1,5 +1,6 @@
 """Learning from demonstrations: the GP of the proposed approach and the GMM of the baseline."""
 
+from wam_mic.learning.gmm import Conditional, GaussianMixture, GMMInit
 from wam_mic.learning.gp import GaussianProcess, GPFitResult
 
-__all__ = ["GPFitResult", "GaussianProcess"]
+__all__ = ["Conditional", "GMMInit", "GPFitResult", "GaussianMixture", "GaussianProcess"]
