@@ -1,0 +1,84 @@
+"""The demonstration format, its loader's errors, and the seeded synthetic demonstration."""
+
+import numpy as np
+import pytest
+
+from wam_mic import InputError
+from wam_mic.demos import (
+    DEMONSTRATED_POINT,
+    Demonstration,
+    bag_carrying_demonstration,
+    load_demonstration,
+)
+from wam_mic.demos.format import CSV_COLUMNS
+
+
+def test_npz_round_trip(tmp_path):
+    demo = bag_carrying_demonstration(seed=3)
+    loaded = load_demonstration(demo.save(tmp_path / "demo.npz"))
+    for name in ("time", "hand", "x", "xd"):
+        np.testing.assert_array_equal(getattr(loaded, name), getattr(demo, name))
+    assert loaded.meta == demo.meta
+    assert not list(tmp_path.glob("*.tmp*"))
+
+
+def test_csv_import(tmp_path):
+    demo = bag_carrying_demonstration(seed=1)
+    table = np.hstack([demo.time[:, None], demo.hand, demo.x, demo.xd])
+    path = tmp_path / "demo.csv"
+    np.savetxt(path, table, delimiter=",", header=",".join(CSV_COLUMNS), comments="")
+    loaded = load_demonstration(path)
+    np.testing.assert_allclose(loaded.x, demo.x, rtol=1e-15, atol=1e-17)
+
+
+def test_synthetic_demonstration_is_the_papers_task():
+    demo = bag_carrying_demonstration(seed=0)
+    assert demo.duration == pytest.approx(8.0)
+    assert np.allclose(np.diff(demo.time), 0.01)
+    assert np.min(np.linalg.norm(demo.hand - DEMONSTRATED_POINT, axis=1)) == 0.0
+    speed = np.abs(demo.xd)
+    # The lift is along x3 and comes first; the carry is along x2 and comes second.
+    t_lift = demo.time[np.argmax(speed[:, 2])]
+    t_carry = demo.time[np.argmax(speed[:, 1])]
+    assert 1.0 < t_lift < 2.0 and 5.0 < t_carry < 6.0
+    assert demo.x[-1, 2] - demo.x[0, 2] > 0.2 and demo.x[-1, 1] - demo.x[0, 1] > 0.5
+    # The velocities are the derivative of the positions.
+    np.testing.assert_allclose(demo.xd, np.gradient(demo.x, demo.time, axis=0))
+
+
+def test_synthetic_demonstration_is_reproducible_and_varies_with_the_seed():
+    a, b, c = (bag_carrying_demonstration(seed=s) for s in (4, 4, 5))
+    np.testing.assert_array_equal(a.hand, b.hand)
+    assert np.max(np.abs(a.hand - c.hand)) > 1e-3
+
+
+def test_bundled_demonstration_regenerates_bit_for_bit(repo_root):
+    bundled = load_demonstration(repo_root / "scenarios" / "data" / "synthetic_transport.npz")
+    fresh = bag_carrying_demonstration(seed=0)
+    for name in ("time", "hand", "x", "xd"):
+        np.testing.assert_array_equal(getattr(bundled, name), getattr(fresh, name))
+
+
+def test_bad_files_name_the_file_and_field(tmp_path):
+    with pytest.raises(InputError, match="no such demonstration file"):
+        load_demonstration(tmp_path / "missing.npz")
+    demo = bag_carrying_demonstration(seed=0)
+    np.savez(tmp_path / "partial.npz", time=demo.time, hand=demo.hand)
+    with pytest.raises(InputError, match=r"partial.npz: missing array\(s\) x, xd"):
+        load_demonstration(tmp_path / "partial.npz")
+    hand = demo.hand.copy()
+    hand[10, 1] = np.nan
+    np.savez(tmp_path / "nan.npz", time=demo.time, hand=hand, x=demo.x, xd=demo.xd)
+    with pytest.raises(InputError, match=r"nan\.npz: hand: contains 1 NaN"):
+        load_demonstration(tmp_path / "nan.npz")
+    np.savez(tmp_path / "short.npz", time=demo.time, hand=demo.hand, x=demo.x[:-1], xd=demo.xd)
+    with pytest.raises(InputError, match=r"short.npz: x: expected shape \(801, 3\)"):
+        load_demonstration(tmp_path / "short.npz")
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    with pytest.raises(InputError, match=r"junk\.npz: not a readable NPZ"):
+        load_demonstration(tmp_path / "junk.npz")
+    (tmp_path / "bad.csv").write_text("t,a,b\n1,2,3\n")
+    with pytest.raises(InputError, match=r"bad\.csv: header must be"):
+        load_demonstration(tmp_path / "bad.csv")
+    with pytest.raises(InputError, match="time: must be strictly increasing"):
+        Demonstration(time=demo.time[::-1], hand=demo.hand, x=demo.x, xd=demo.xd)

@@ -1,0 +1,151 @@
+"""LQR gains against scipy's Riccati solvers, closed-loop theory and a simulated rollout."""
+
+import numpy as np
+import pytest
+import scipy.linalg
+from scipy.integrate import solve_ivp
+
+from wam_mic import (
+    InputError,
+    NotSPDError,
+    discrete_lqr_gains,
+    finite_horizon_gains,
+    lqr_gains,
+    solve_lqr,
+)
+from wam_mic.gains import double_integrator, lqr_gains_diagonal
+
+
+def _random_spd(rng, n):
+    A = rng.normal(size=(n, n))
+    return A @ A.T + n * 0.1 * np.eye(n)
+
+
+def _random_diag(rng, n):
+    return np.diag(10.0 ** rng.uniform(-3, 3, n))
+
+
+def _scipy_gains(Q, R):
+    A, B = double_integrator()
+    P = scipy.linalg.solve_continuous_are(A, B, Q, R)
+    K = np.linalg.solve(R, B.T @ P)
+    return K[:, :3], K[:, 3:], P
+
+
+def _rel_err(a, b):
+    return np.max(np.abs(a - b)) / np.max(np.abs(b))
+
+
+@pytest.mark.parametrize("seed", range(10))
+@pytest.mark.parametrize("kind", ["diagonal", "full"])
+def test_gains_equal_scipy_care(seed, kind):
+    rng = np.random.default_rng(seed)
+    make = _random_diag if kind == "diagonal" else _random_spd
+    Q, R = make(rng, 6), make(rng, 3)
+    K_P, K_V = lqr_gains(Q, R)
+    K_P_ref, K_V_ref, P_ref = _scipy_gains(Q, R)
+    assert _rel_err(K_P, K_P_ref) < 1e-9
+    assert _rel_err(K_V, K_V_ref) < 1e-9
+    assert _rel_err(solve_lqr(Q, R).P, P_ref) < 1e-9
+    A, B = double_integrator()
+    closed_loop = A - B @ np.hstack([K_P, K_V])
+    assert np.all(np.linalg.eigvals(closed_loop).real < 0.0)
+
+
+def test_rollout_cost_equals_x0_P_x0():
+    rng = np.random.default_rng(11)
+    Q, R = _random_spd(rng, 6), _random_spd(rng, 3)
+    solution = solve_lqr(Q, R)
+    K = np.hstack([solution.K_P, solution.K_V])
+    A, B = double_integrator()
+    x0 = rng.normal(size=6)
+
+    def rhs(_, z):
+        x = z[:6]
+        u = -K @ x  # u = [K_P K_V](xi_des - xi) with xi_des = 0
+        return np.concatenate([A @ x + B @ u, [x @ Q @ x + u @ R @ u]])
+
+    slowest = np.min(-np.linalg.eigvals(A - B @ K).real)
+    horizon = 40.0 / slowest
+    sol = solve_ivp(rhs, (0.0, horizon), np.concatenate([x0, [0.0]]), rtol=1e-11, atol=1e-13)
+    assert np.linalg.norm(sol.y[:6, -1]) < 1e-8 * np.linalg.norm(x0)
+    assert sol.y[6, -1] == pytest.approx(x0 @ solution.P @ x0, rel=1e-7)
+
+
+def test_vectorised_closed_form_equals_scalar_solutions():
+    rng = np.random.default_rng(5)
+    q_pos, q_vel, r = (10.0 ** rng.uniform(-2, 4, (50, 3)) for _ in range(3))
+    k_P, k_V = lqr_gains_diagonal(q_pos, q_vel, r)
+    assert k_P.shape == k_V.shape == (50, 3)
+    for t in range(0, 50, 7):
+        Q = np.diag(np.concatenate([q_pos[t], q_vel[t]]))
+        K_P_ref, K_V_ref, _ = _scipy_gains(Q, np.diag(r[t]))
+        np.testing.assert_allclose(k_P[t], np.diag(K_P_ref), rtol=1e-9)
+        np.testing.assert_allclose(k_V[t], np.diag(K_V_ref), rtol=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_discrete_gains_equal_scipy_dare(seed):
+    rng = np.random.default_rng(seed)
+    Q, R, dt = _random_spd(rng, 6), _random_spd(rng, 3), 10.0 ** rng.uniform(-3, -1)
+    K_P, K_V = discrete_lqr_gains(Q, R, dt)
+    A, B = double_integrator(dt)
+    P = scipy.linalg.solve_discrete_are(A, B, Q, R)
+    K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+    assert _rel_err(np.hstack([K_P, K_V]), K) < 1e-9
+    # Stabilising: the sampled closed loop has its poles inside the unit circle.
+    assert np.all(np.abs(np.linalg.eigvals(A - B @ K)) < 1.0)
+
+
+def test_discrete_gains_tend_to_continuous_as_dt_shrinks():
+    Q, R = np.diag([100.0, 50.0, 20.0, 1.0, 2.0, 3.0]), np.diag([0.5, 1.0, 2.0])
+    K_P, K_V = lqr_gains(Q, R)
+    dt = 1e-4
+    K_P_d, K_V_d = discrete_lqr_gains(Q * dt, R * dt, dt)
+    assert _rel_err(K_P_d, K_P) < 1e-2
+    assert _rel_err(K_V_d, K_V) < 1e-2
+
+
+def test_finite_horizon_equals_direct_recursion_and_converges_to_dare():
+    rng = np.random.default_rng(9)
+    T, dt = 60, 0.05
+    Q = np.stack([_random_spd(rng, 6) for _ in range(T)])
+    R = np.stack([_random_spd(rng, 3) for _ in range(T)])
+    K_P, K_V, P = finite_horizon_gains(Q, R, dt)
+    A, B = double_integrator(dt)
+    # Direct recursion, written independently: Joseph-free textbook form.
+    S = np.zeros((6, 6))
+    for t in reversed(range(T)):
+        G = R[t] + B.T @ S @ B
+        K = np.linalg.inv(G) @ B.T @ S @ A
+        S = Q[t] + A.T @ S @ A - A.T @ S @ B @ np.linalg.inv(G) @ B.T @ S @ A
+        np.testing.assert_allclose(np.hstack([K_P[t], K_V[t]]), K, rtol=1e-8, atol=1e-12)
+        np.testing.assert_allclose(P[t], S, rtol=1e-8, atol=1e-10)
+    assert not np.any(np.hstack([K_P[-1], K_V[-1]]))  # u_T acts after the horizon
+    # With constant penalties over a long horizon, the first gain is the stationary one.
+    Qc, Rc = np.diag([10.0, 20.0, 30.0, 1.0, 1.0, 1.0]), np.diag([1.0, 2.0, 3.0])
+    K_P, K_V, _ = finite_horizon_gains(
+        np.repeat(Qc[None], 2000, 0), np.repeat(Rc[None], 2000, 0), dt
+    )
+    K_P_inf, K_V_inf = discrete_lqr_gains(Qc, Rc, dt)
+    assert _rel_err(np.hstack([K_P[0], K_V[0]]), np.hstack([K_P_inf, K_V_inf])) < 1e-9
+
+
+@pytest.mark.parametrize(
+    ("Q", "R", "error", "match"),
+    [
+        (np.diag([1, 1, 1, 1, 1, -1.0]), np.eye(3), NotSPDError, "Q: not positive definite"),
+        (np.eye(6), np.zeros((3, 3)), NotSPDError, "R: not positive definite"),
+        (np.eye(6) + np.triu(np.ones((6, 6)), 1), np.eye(3), NotSPDError, "Q: not symmetric"),
+        (np.eye(5), np.eye(3), InputError, r"Q: expected shape \(6, 6\)"),
+        (np.eye(6), np.full((3, 3), np.nan), InputError, "R: contains"),
+    ],
+)
+def test_bad_penalties_are_errors_not_nan(Q, R, error, match):
+    with pytest.raises(error, match=match):
+        lqr_gains(Q, R)
+
+
+def test_diagonal_closed_form_rejects_non_positive_penalties():
+    with pytest.raises(NotSPDError, match="r: every diagonal"):
+        lqr_gains_diagonal(np.ones(3), np.ones(3), np.array([1.0, 0.0, 1.0]))

@@ -1,0 +1,130 @@
+"""UncertaintyAwarePolicy against an independent chain: sklearn GP, Eq. (9)-(11), scipy CARE."""
+
+import numpy as np
+import pytest
+import scipy.linalg
+from sklearn.gaussian_process import GaussianProcessRegressor
+from sklearn.gaussian_process.kernels import RBF
+from sklearn.gaussian_process.kernels import ConstantKernel as C
+
+from wam_mic import ImpedanceCommand, InputError, NotFittedError
+from wam_mic.gains import double_integrator
+from wam_mic.policy import UncertaintyAwareParameters, UncertaintyAwarePolicy
+
+
+@pytest.fixture(scope="module")
+def demo():
+    rng = np.random.default_rng(0)
+    t = np.linspace(0.0, 4.0, 120)
+    hand = np.stack([0.9 + 0.01 * np.sin(t), 0.15 * t - 0.3, -0.2 + 0.05 * np.cos(2 * t)], 1)
+    x = hand + [-0.35, 0.0, 0.0] + 1e-3 * rng.normal(size=hand.shape)
+    xd = np.gradient(x, t, axis=0)
+    return hand, x, xd
+
+
+def _oracle_gains(hand, x, xd, query, p):
+    """sklearn's GP (zero mean on centred positions) -> Q, R -> scipy's Riccati solution."""
+    kernel = C(p.signal_variance, "fixed") * RBF(p.length_scale / np.sqrt(2), "fixed")
+    centroid = np.concatenate([x.mean(axis=0), np.zeros(3)])
+    gp = GaussianProcessRegressor(kernel, alpha=p.noise_variance, optimizer=None)
+    gp.fit(hand, np.hstack([x, xd]) - centroid)
+    mean, std = gp.predict(query[None], return_std=True)
+    mean, variance = mean[0] + centroid, np.broadcast_to(std[0] ** 2, (6,))
+    Q = np.diag(1.0 / variance)  # Eq. (9)
+    E = np.diag(mean[3:] ** 2) + p.lambda_E * np.eye(3)
+    R = p.lambda_R * np.linalg.inv(E)  # Eq. (11)
+    A, B = double_integrator()
+    P = scipy.linalg.solve_continuous_are(A, B, Q, R)
+    K = np.linalg.solve(R, B.T @ P)
+    return mean, variance, K[:, :3], K[:, 3:]
+
+
+def test_command_follows_equations_6_to_11(demo):
+    hand, x, xd = demo
+    policy = UncertaintyAwarePolicy().fit(hand, x, xd)
+    rng = np.random.default_rng(1)
+    queries = np.vstack([hand[::17], hand[5] + rng.normal(0, 0.05, (5, 3))])
+    for query in queries:
+        command = policy(query)
+        assert isinstance(command, ImpedanceCommand)
+        mean, variance, K_P, K_V = _oracle_gains(hand, x, xd, query, policy.parameters)
+        np.testing.assert_allclose(command.x_des, mean[:3], atol=1e-9)
+        np.testing.assert_allclose(command.xd_des, mean[3:], atol=1e-9)
+        np.testing.assert_allclose(command.variance, variance, rtol=1e-7, atol=1e-12)
+        np.testing.assert_allclose(command.K_P, K_P, rtol=1e-7)
+        np.testing.assert_allclose(command.K_V, K_V, rtol=1e-7)
+        np.testing.assert_allclose(command.energy, mean[3:] ** 2 + 1e-4, rtol=1e-9)
+
+
+def test_batch_equals_single_queries(demo):
+    hand, x, xd = demo
+    policy = UncertaintyAwarePolicy().fit(hand, x, xd)
+    batch = policy(hand[::10])
+    assert batch.K_P.shape == (len(hand[::10]), 3, 3)
+    assert batch.variance.shape == (len(hand[::10]), 6)
+    for i, query in enumerate(hand[::10]):
+        single = policy(query)
+        for name in ("x_des", "xd_des", "K_P", "K_V", "variance", "energy"):
+            np.testing.assert_allclose(getattr(batch[i], name), getattr(single, name), rtol=1e-12)
+    penalties_Q, penalties_R = policy.penalties(hand[3])
+    np.testing.assert_allclose(np.diag(penalties_Q), 1.0 / policy(hand[3]).variance)
+    np.testing.assert_allclose(np.diag(penalties_R), 0.1 / policy(hand[3]).energy)
+
+
+def test_far_field_is_the_prior_on_impedance(demo):
+    """Sec. III-B/C: far away, Q -> I / signal_variance and E -> lambda_E I."""
+    hand, x, xd = demo
+    p = UncertaintyAwareParameters(signal_variance=0.2, lambda_R=0.05, lambda_E=1e-3)
+    policy = UncertaintyAwarePolicy(p).fit(hand, x, xd)
+    command = policy(np.array([10.0, -10.0, 10.0]))
+    q, r = 1.0 / p.signal_variance, p.lambda_R / p.lambda_E
+    k_P = np.sqrt(q / r)
+    k_V = np.sqrt(q / r + 2.0 * k_P)
+    np.testing.assert_allclose(np.diag(command.K_P), k_P, rtol=1e-12)
+    np.testing.assert_allclose(np.diag(command.K_V), k_V, rtol=1e-12)
+    np.testing.assert_allclose(np.stack(policy.far_field_gains()), [[k_P] * 3, [k_V] * 3])
+    # Default prior mean: the demonstrated centroid, at rest.
+    np.testing.assert_allclose(command.x_des, x.mean(axis=0), atol=1e-12)
+    np.testing.assert_allclose(command.xd_des, 0.0, atol=1e-12)
+
+
+def test_zero_prior_mean_returns_to_the_origin(demo):
+    hand, x, xd = demo
+    policy = UncertaintyAwarePolicy(mean="zero").fit(hand, x, xd)
+    np.testing.assert_allclose(policy(np.array([10.0, 10.0, 10.0])).x_des, 0.0, atol=1e-12)
+
+
+def test_gains_grow_with_demonstrated_energy(demo):
+    """Eq. (11): the axis that moved most is the stiffest (minimal intervention)."""
+    hand, x, xd = demo
+    policy = UncertaintyAwarePolicy().fit(hand, x, xd)
+    command = policy(hand[60])
+    moving_axis = int(np.argmax(np.abs(command.xd_des)))
+    assert moving_axis == int(np.argmax(np.diag(command.K_P)))
+
+
+def test_optimised_fit_is_reported(demo):
+    hand, x, xd = demo
+    policy = UncertaintyAwarePolicy().fit(hand, x, xd, optimize=True)
+    assert policy.fit_result.optimized
+    assert policy.fit_result.log_marginal_likelihood >= (
+        UncertaintyAwarePolicy().fit(hand, x, xd).fit_result.log_marginal_likelihood
+    )
+
+
+def test_bad_input(demo):
+    hand, x, xd = demo
+    with pytest.raises(NotFittedError):
+        UncertaintyAwarePolicy()(hand[0])
+    with pytest.raises(InputError, match="positions: length"):
+        UncertaintyAwarePolicy().fit(hand, x[:-1], xd)
+    with pytest.raises(InputError, match=r"velocities: expected shape \(T, 3\)"):
+        UncertaintyAwarePolicy().fit(hand, x, xd[:, :2])
+    with pytest.raises(InputError, match="inputs: contains"):
+        UncertaintyAwarePolicy().fit(np.where(hand > 0.9, np.nan, hand), x, xd)
+    with pytest.raises(InputError, match="lambda_R"):
+        UncertaintyAwarePolicy(lambda_R=-1.0)
+    with pytest.raises(InputError, match="mean"):
+        UncertaintyAwarePolicy(mean="median")
+    with pytest.raises(InputError, match="input dimension 3"):
+        UncertaintyAwarePolicy().fit(hand, x, xd)(np.zeros(4))
