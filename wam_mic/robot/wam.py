@@ -1,0 +1,321 @@
+"""Barrett WAM kinematics and rigid-body dynamics on Pinocchio, built from the MJCF asset.
+
+The model is read from ``assets/barrett_wam/wam.xml`` with :func:`pinocchio.buildModelFromMJCF`,
+the same file the MuJoCo simulation loads, so the two cannot drift apart. Every method takes
+and returns plain NumPy arrays.
+
+Frames. The MJCF root body ``base`` is the base mounting face (z up). The task frame of
+wam_mic is the *shoulder frame*, libbarrett's DH frame 0: the point where the joint 1 and
+joint 2 axes meet, ``shoulder_offset`` (0.346 m) above the mounting face, axes aligned with the
+base. Positions are returned in the shoulder frame; rotations, velocities and Jacobians are
+expressed in its axes (which are the base axes). The end effector is the tool flange, the site
+``ee_site`` of body ``link7``.
+"""
+
+from __future__ import annotations
+
+import os
+import sysconfig
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from wam_mic._validate import finite_array
+from wam_mic.errors import InputError
+
+N_JOINTS = 7
+"""Degrees of freedom of the arm (joints ``joint1`` .. ``joint7``)."""
+
+EE_SITE = "ee_site"
+SHOULDER_SITE = "shoulder_site"
+HOME_KEY = "home"
+ASSETS_ENV = "WAM_MIC_ASSETS"
+"""Environment variable naming an ``assets`` directory that holds ``barrett_wam/wam.xml``."""
+
+_WAM_XML = Path("barrett_wam") / "wam.xml"
+
+
+def wam_xml_path() -> Path:
+    """Path of the WAM's MJCF file ``assets/barrett_wam/wam.xml``.
+
+    Looked up, in order: the repository's ``assets/`` beside the ``wam_mic`` package (a source
+    checkout or an editable install); the directory named by ``$WAM_MIC_ASSETS``; and
+    ``<data prefix>/share/wam_mic/assets`` (where a non-editable install would place the assets
+    if the project ships them as setuptools data files).
+
+    Raises:
+        FileNotFoundError: none of these holds ``barrett_wam/wam.xml``; the message lists
+            the places looked in.
+    """
+    candidates = [Path(__file__).resolve().parents[2] / "assets"]
+    if os.environ.get(ASSETS_ENV):
+        candidates.append(Path(os.environ[ASSETS_ENV]).expanduser())
+    candidates.append(Path(sysconfig.get_path("data")) / "share" / "wam_mic" / "assets")
+    for assets in candidates:
+        if (assets / _WAM_XML).is_file():
+            return assets / _WAM_XML
+    looked = ", ".join(str(assets / _WAM_XML) for assets in candidates)
+    raise FileNotFoundError(f"WAM asset not found; looked in: {looked} (set ${ASSETS_ENV})")
+
+
+@dataclass(frozen=True)
+class MjcfLimits:
+    """The numbers wam_mic reads from the MJCF text itself rather than from Pinocchio.
+
+    Pinocchio's MJCF parser ignores actuators and drops sites of bodies without a joint, so
+    these are parsed here from the same file.
+    """
+
+    tau_max: np.ndarray
+    """Torque limit of each joint's motor (the upper end of its ``ctrlrange``), shape (7,),
+    [N m]."""
+    armature: np.ndarray
+    """Reflected rotor inertia of each joint (``armature``), shape (7,), [kg m^2]."""
+    shoulder_offset: np.ndarray
+    """Position of ``shoulder_site`` in the base frame, shape (3,), [m]."""
+
+
+def read_mjcf_limits(xml_path: str | Path) -> MjcfLimits:
+    """Parse torque limits, armature and the shoulder offset from a WAM MJCF file.
+
+    The WAM file writes ``ctrlrange`` and ``armature`` on each element (not in default
+    classes) so that plain XML parsing reads them exactly as MuJoCo compiles them.
+
+    Raises:
+        InputError: an element is missing, or a ``ctrlrange`` is not symmetric about 0.
+    """
+    root = ET.parse(xml_path).getroot()
+    joints = {j.get("name"): j for j in root.iter("joint")}
+    motors = {m.get("joint"): m for m in root.iter("motor")}
+    tau_max = np.empty(N_JOINTS)
+    armature = np.empty(N_JOINTS)
+    for i in range(N_JOINTS):
+        name = f"joint{i + 1}"
+        if name not in joints or name not in motors:
+            raise InputError(f"{xml_path}: no joint {name!r} with a motor")
+        low, high = (float(v) for v in motors[name].get("ctrlrange", "0 0").split())
+        if high <= 0.0 or low != -high:
+            raise InputError(f"{xml_path}: motor of {name}: ctrlrange must be -t t, t > 0")
+        tau_max[i] = high
+        armature[i] = float(joints[name].get("armature", "0"))
+    base = next((b for b in root.iter("body") if b.get("name") == "base"), None)
+    site = None if base is None else base.find(f"site[@name='{SHOULDER_SITE}']")
+    if site is None:
+        raise InputError(f"{xml_path}: no site {SHOULDER_SITE!r} in body 'base'")
+    if base.get("pos") or base.get("quat"):
+        raise InputError(f"{xml_path}: body 'base' must sit at the model origin")
+    shoulder = np.array([float(v) for v in site.get("pos", "0 0 0").split()])
+    return MjcfLimits(tau_max=tau_max, armature=armature, shoulder_offset=shoulder)
+
+
+@dataclass(frozen=True)
+class RobotState:
+    """Kinematics and dynamics of the WAM at one ``(q, qd)``; arrays are read-only."""
+
+    x: np.ndarray
+    """Flange position in the shoulder frame, shape (3,), [m]."""
+    xd: np.ndarray
+    """Flange linear velocity, shoulder-frame axes, shape (3,), [m/s]."""
+    R: np.ndarray
+    """Flange orientation: its axes as columns in shoulder-frame axes, shape (3, 3)."""
+    J: np.ndarray
+    """Flange Jacobian, shape (6, 7): linear [m/rad] on top, angular [1] below, shoulder axes."""
+    M: np.ndarray
+    """Joint-space mass matrix including armature, shape (7, 7), [kg m^2]."""
+    g: np.ndarray
+    """Gravity torques, shape (7,), [N m]."""
+    h: np.ndarray
+    """Nonlinear effects ``C(q, qd) qd + g(q)``, shape (7,), [N m]."""
+
+
+def task_inertia(J: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """Operational-space inertia ``Lambda = (J M^-1 J^T)^-1`` for a task Jacobian ``J``.
+
+    Args:
+        J: task Jacobian, shape (k, 7), e.g. the translational rows ``J[:3]`` [m/rad].
+        M: joint-space mass matrix, shape (7, 7), [kg m^2].
+
+    Returns:
+        ``Lambda``, shape (k, k), symmetric; [kg] for a translational task.
+
+    Raises:
+        InputError: ``J M^-1 J^T`` is singular (the task Jacobian has lost rank).
+    """
+    inverse_inertia = J @ np.linalg.solve(M, J.T)
+    try:
+        Lambda = np.linalg.inv(inverse_inertia)
+    except np.linalg.LinAlgError:
+        raise InputError("task Jacobian is rank-deficient: J M^-1 J^T is singular") from None
+    return 0.5 * (Lambda + Lambda.T)
+
+
+class WamModel:
+    """The Barrett WAM as a Pinocchio model, queried with plain arrays.
+
+    Joint vectors ``q`` [rad] and ``qd`` [rad/s] have shape (7,). Methods reuse one
+    ``pinocchio.Data``, so one instance is not safe to share between threads.
+    """
+
+    def __init__(self, xml_path: str | Path | None = None) -> None:
+        """Build the model from ``xml_path`` (default: :func:`wam_xml_path`)."""
+        self.xml_path = Path(xml_path) if xml_path is not None else wam_xml_path()
+        model = pin.buildModelFromMJCF(str(self.xml_path))
+        names = [model.names[i] for i in range(1, model.njoints)]
+        expected = [f"joint{i + 1}" for i in range(N_JOINTS)]
+        if names != expected or model.nq != N_JOINTS or model.nv != N_JOINTS:
+            raise InputError(f"{self.xml_path}: expected joints {expected}, got {names}")
+        limits = read_mjcf_limits(self.xml_path)
+        # Pinocchio 4.1's MJCF parser carries armature itself; older parsers may leave it at
+        # zero. Setting it from the file either way keeps M equal to MuJoCo's, which includes it.
+        model.armature = limits.armature.copy()
+        if HOME_KEY not in model.referenceConfigurations:
+            raise InputError(f"{self.xml_path}: no keyframe {HOME_KEY!r}")
+
+        self._model = model
+        self._data = model.createData()
+        self._ee = model.getFrameId(EE_SITE)
+        if self._ee >= len(model.frames):
+            raise InputError(f"{self.xml_path}: no site {EE_SITE!r}")
+        self._zero = np.zeros(N_JOINTS)
+
+        self.q_min: np.ndarray = _frozen(model.lowerPositionLimit)
+        """Lower joint limits, shape (7,), [rad]."""
+        self.q_max: np.ndarray = _frozen(model.upperPositionLimit)
+        """Upper joint limits, shape (7,), [rad]."""
+        self.tau_max: np.ndarray = _frozen(limits.tau_max)
+        """Joint torque limits (motor ``ctrlrange``), shape (7,), [N m]."""
+        self.armature: np.ndarray = _frozen(limits.armature)
+        """Reflected rotor inertia per joint, shape (7,), [kg m^2]."""
+        self.q_home: np.ndarray = _frozen(model.referenceConfigurations[HOME_KEY])
+        """The ``home`` keyframe, shape (7,), [rad]."""
+        self.shoulder_offset: np.ndarray = _frozen(limits.shoulder_offset)
+        """Shoulder-frame origin in the base frame, shape (3,), [m]."""
+
+    @property
+    def n_joints(self) -> int:
+        """Number of joints, 7."""
+        return N_JOINTS
+
+    def state(self, q, qd) -> RobotState:
+        """Everything a torque controller needs at ``(q, qd)``, from one pass of each algorithm.
+
+        Runs forward kinematics, the joint Jacobians, CRBA and RNEA once; about 10 us.
+        """
+        q = self._joint_vector(q, "q")
+        qd = self._joint_vector(qd, "qd")
+        model, data = self._model, self._data
+        pin.forwardKinematics(model, data, q, qd)
+        pin.computeJointJacobians(model, data)
+        placement = pin.updateFramePlacement(model, data, self._ee)
+        J = pin.getFrameJacobian(model, data, self._ee, pin.LOCAL_WORLD_ALIGNED)
+        M = self._symmetric(pin.crba(model, data, q))
+        h = pin.rnea(model, data, q, qd, self._zero)
+        g = pin.computeGeneralizedGravity(model, data, q)
+        return RobotState(
+            x=_frozen(placement.translation - self.shoulder_offset),
+            xd=_frozen(J[:3] @ qd),
+            R=_frozen(placement.rotation),
+            J=_frozen(J),
+            M=_frozen(M),
+            g=_frozen(g),
+            h=_frozen(h),
+        )
+
+    def ee_position(self, q) -> np.ndarray:
+        """Flange position in the shoulder frame, shape (3,), [m]."""
+        return self._placement(q).translation - self.shoulder_offset
+
+    def ee_rotation(self, q) -> np.ndarray:
+        """Flange orientation, its axes as columns in shoulder-frame axes, shape (3, 3)."""
+        return self._placement(q).rotation.copy()
+
+    def ee_velocity(self, q, qd) -> np.ndarray:
+        """Flange linear velocity in shoulder-frame axes, shape (3,), [m/s]."""
+        qd = self._joint_vector(qd, "qd")
+        return self.translational_jacobian(q) @ qd
+
+    def jacobian(self, q) -> np.ndarray:
+        """Flange Jacobian, shape (6, 7): linear [m/rad] on top, angular [1] below.
+
+        Both halves are in shoulder-frame axes (Pinocchio's ``LOCAL_WORLD_ALIGNED``), so
+        ``J @ qd`` is the flange's linear velocity [m/s] and angular velocity [rad/s].
+        """
+        q = self._joint_vector(q, "q")
+        return pin.computeFrameJacobian(
+            self._model, self._data, q, self._ee, pin.LOCAL_WORLD_ALIGNED
+        ).copy()
+
+    def translational_jacobian(self, q) -> np.ndarray:
+        """Linear rows of :meth:`jacobian`, shape (3, 7), [m/rad]."""
+        return self.jacobian(q)[:3]
+
+    def gravity(self, q) -> np.ndarray:
+        """Gravity torques ``g(q)``, shape (7,), [N m]: the torques that hold the arm still."""
+        q = self._joint_vector(q, "q")
+        return pin.computeGeneralizedGravity(self._model, self._data, q).copy()
+
+    def mass_matrix(self, q) -> np.ndarray:
+        """Joint-space mass matrix ``M(q)`` including armature, shape (7, 7), [kg m^2]."""
+        q = self._joint_vector(q, "q")
+        return self._symmetric(pin.crba(self._model, self._data, q))
+
+    def nonlinear_effects(self, q, qd) -> np.ndarray:
+        """``C(q, qd) qd + g(q)``, shape (7,), [N m] (MuJoCo's ``qfrc_bias``)."""
+        q = self._joint_vector(q, "q")
+        qd = self._joint_vector(qd, "qd")
+        return pin.rnea(self._model, self._data, q, qd, self._zero).copy()
+
+    def coriolis(self, q, qd) -> np.ndarray:
+        """Coriolis and centrifugal torques ``C(q, qd) qd``, shape (7,), [N m]."""
+        return self.nonlinear_effects(q, qd) - self.gravity(q)
+
+    def operational_space_inertia(self, q) -> np.ndarray:
+        """Translational operational-space inertia ``(J M^-1 J^T)^-1``, shape (3, 3), [kg].
+
+        Raises:
+            InputError: at a position singularity (``J`` of rank < 3).
+        """
+        return task_inertia(self.translational_jacobian(q), self.mass_matrix(q))
+
+    def operational_space_inertia_6d(self, q) -> np.ndarray:
+        """Full operational-space inertia of the flange, shape (6, 6), [kg, kg m, kg m^2].
+
+        Rows and columns are ordered as :meth:`jacobian` (linear, then angular).
+
+        Raises:
+            InputError: at a singularity (``J`` of rank < 6), e.g. with ``q6 = 0``.
+        """
+        return task_inertia(self.jacobian(q), self.mass_matrix(q))
+
+    def joint_limit_margin(self, q) -> np.ndarray:
+        """Distance of each joint to its nearer limit, shape (7,), [rad]; negative outside."""
+        q = self._joint_vector(q, "q")
+        return np.minimum(q - self.q_min, self.q_max - q)
+
+    def _placement(self, q) -> pin.SE3:
+        q = self._joint_vector(q, "q")
+        pin.forwardKinematics(self._model, self._data, q)
+        return pin.updateFramePlacement(self._model, self._data, self._ee)
+
+    @staticmethod
+    def _joint_vector(value, field: str) -> np.ndarray:
+        array = finite_array(value, field, ndim=1)
+        if array.shape != (N_JOINTS,):
+            raise InputError(f"{field}: expected shape ({N_JOINTS},), got {array.shape}")
+        return array
+
+    @staticmethod
+    def _symmetric(M: np.ndarray) -> np.ndarray:
+        # CRBA is only guaranteed to fill the upper triangle.
+        upper = np.triu(M)
+        return upper + np.triu(upper, 1).T
+
+
+def _frozen(array: np.ndarray) -> np.ndarray:
+    """A read-only copy of ``array``: values in a frozen dataclass should not change."""
+    out = np.array(array, dtype=float)
+    out.flags.writeable = False
+    return out
