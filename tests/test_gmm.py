@@ -1,0 +1,472 @@
+"""Tests of the GMM (EM, GMR conditioning) and of the GMR minimal intervention baseline policy."""
+
+from __future__ import annotations
+
+import warnings
+
+import gmr
+import numpy as np
+import pytest
+import scipy.linalg
+import scipy.stats
+from scipy.optimize import linear_sum_assignment
+from sklearn.mixture import GaussianMixture as SklearnGaussianMixture
+
+from wam_mic.errors import InputError, NotFittedError, NotSPDError
+from wam_mic.gains.lqr import double_integrator
+from wam_mic.learning.gmm import GaussianMixture, GMMInit
+from wam_mic.policy.command import ImpedanceCommand
+from wam_mic.policy.gmr_mic import GMRPolicy
+
+# ------------------------------------------------------------------------------ helpers
+
+
+def random_mixture(rng: np.random.Generator, n_components: int, dim: int) -> GaussianMixture:
+    """A random mixture with well-conditioned, strongly correlated covariances."""
+    factors = rng.normal(size=(n_components, dim, dim))
+    covariances = factors @ np.swapaxes(factors, 1, 2) + 0.2 * np.eye(dim)
+    weights = rng.dirichlet(np.full(n_components, 2.0))
+    means = 2.0 * rng.normal(size=(n_components, dim))
+    return GaussianMixture(weights, means, covariances)
+
+
+def as_gmr(mixture: GaussianMixture) -> gmr.GMM:
+    return gmr.GMM(
+        n_components=mixture.n_components,
+        priors=mixture.weights,
+        means=mixture.means,
+        covariances=mixture.covariances,
+    )
+
+
+def component_conditional(mixture, k, input_indices, x_in):
+    """Mean and covariance of component ``k`` conditioned on ``x_in``, by plain linear algebra."""
+    inputs = np.asarray(input_indices)
+    outputs = np.setdiff1d(np.arange(mixture.dim), inputs)
+    sigma = mixture.covariances[k]
+    s_oi = sigma[np.ix_(outputs, inputs)]
+    s_ii = sigma[np.ix_(inputs, inputs)]
+    mean = mixture.means[k, outputs] + s_oi @ np.linalg.solve(s_ii, x_in - mixture.means[k, inputs])
+    covariance = sigma[np.ix_(outputs, outputs)] - s_oi @ np.linalg.solve(s_ii, s_oi.T)
+    return mean, covariance
+
+
+def input_log_densities(mixture, input_indices, x_in) -> np.ndarray:
+    """``log w_k + log N(x_in | mu_k^I, Sigma_k^II)`` per component, by scipy."""
+    inputs = np.asarray(input_indices)
+    return np.array(
+        [
+            np.log(mixture.weights[k])
+            + scipy.stats.multivariate_normal(
+                mixture.means[k, inputs], mixture.covariances[k][np.ix_(inputs, inputs)]
+            ).logpdf(x_in)
+            for k in range(mixture.n_components)
+        ]
+    )
+
+
+def min_jerk(t: np.ndarray, t0: float, t1: float) -> tuple[np.ndarray, np.ndarray]:
+    """Minimum-jerk phase ``s(t)`` in [0, 1] from ``t0`` to ``t1`` [s], and ``ds/dt`` [1/s]."""
+    s = np.clip((t - t0) / (t1 - t0), 0.0, 1.0)
+    ds = (30 * s**2 - 60 * s**3 + 30 * s**4) / (t1 - t0)
+    return 10 * s**3 - 15 * s**4 + 6 * s**5, ds
+
+
+HAND_OFFSET = np.array([0.37, 0.0, 0.0])  # hand minus EE [m]: the bag between the handles
+N_DEMOS, N_SAMPLES, DURATION = 5, 200, 8.0
+
+
+@pytest.fixture(scope="module")
+def demos():
+    """Five noisy copies of a smooth lift (0.3 m along x3, 0.5-2.5 s) then carry (0.6 m along
+    x2, 3.5-7.5 s): per-copy jitter of timing (50 ms), amplitude (3 %) and start (1 cm); the
+    hand is the EE plus a constant offset plus 5 mm of white noise."""
+    rng = np.random.default_rng(2018)
+    t = np.linspace(0.0, DURATION, N_SAMPLES)
+    hands, positions, velocities = [], [], []
+    for _ in range(N_DEMOS):
+        s3, ds3 = min_jerk(t, 0.5 + rng.normal(0, 0.05), 2.5 + rng.normal(0, 0.05))
+        s2, ds2 = min_jerk(t, 3.5 + rng.normal(0, 0.05), 7.5 + rng.normal(0, 0.05))
+        lift, carry = 0.3 * (1 + rng.normal(0, 0.03)), 0.6 * (1 + rng.normal(0, 0.03))
+        start = np.array([0.55, -0.2, -0.45]) + rng.normal(0, 0.01, 3)
+        x = start + np.stack([np.zeros_like(t), carry * s2, lift * s3], axis=1)
+        xd = np.stack([np.zeros_like(t), carry * ds2, lift * ds3], axis=1)
+        hands.append(x + HAND_OFFSET + rng.normal(0, 0.005, x.shape))
+        positions.append(x)
+        velocities.append(xd)
+    return hands, positions, velocities
+
+
+@pytest.fixture(scope="module")
+def policy(demos) -> GMRPolicy:
+    return GMRPolicy().fit(*demos, n_components=4, seed=0)
+
+
+def riccati_gains(Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    A, B = double_integrator()
+    P = scipy.linalg.solve_continuous_are(A, B, Q, R)
+    K = np.linalg.solve(R, B.T @ P)
+    return K[:, :3], K[:, 3:]
+
+
+# ------------------------------------------------------------------- GMR vs gmr
+
+
+@pytest.mark.parametrize(
+    ("n_components", "dim", "input_indices"),
+    [(1, 3, [0]), (3, 5, [1, 3]), (4, 9, [0, 1, 2]), (5, 6, [5, 0, 2])],
+)
+def test_condition_matches_gmr_package(n_components, dim, input_indices):
+    rng = np.random.default_rng(n_components * 100 + dim)
+    mixture = random_mixture(rng, n_components, dim)
+    reference = as_gmr(mixture)
+    # Queries drawn from the mixture itself, so that several components share them.
+    samples = reference.sample(30)
+    queries = samples[:, input_indices] + 0.5 * rng.normal(size=(30, len(input_indices)))
+    mean, covariance = mixture.condition(input_indices, queries)
+    assert mean.shape == (30, dim - len(input_indices))
+    assert covariance.shape == (30, dim - len(input_indices), dim - len(input_indices))
+    np.testing.assert_allclose(mean, reference.predict(input_indices, queries), rtol=0, atol=1e-9)
+    for m, query in enumerate(queries):
+        expected = reference.condition(input_indices, query).to_mvn()
+        single_mean, single_covariance = mixture.condition(input_indices, query)
+        np.testing.assert_allclose(single_mean, expected.mean, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(single_covariance, expected.covariance, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(covariance[m], expected.covariance, rtol=0, atol=1e-9)
+
+
+def test_log_density_and_responsibilities_match_scipy():
+    rng = np.random.default_rng(7)
+    mixture = random_mixture(rng, 4, 5)
+    X = as_gmr(mixture).sample(50)
+    per_component = np.stack(
+        [
+            np.log(w) + scipy.stats.multivariate_normal(mu, sigma).logpdf(X)
+            for w, mu, sigma in zip(
+                mixture.weights, mixture.means, mixture.covariances, strict=True
+            )
+        ],
+        axis=1,
+    )
+    expected = scipy.special.logsumexp(per_component, axis=1)
+    np.testing.assert_allclose(mixture.log_density(X), expected, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(
+        mixture.responsibilities(X), np.exp(per_component - expected[:, None]), atol=1e-12
+    )
+
+
+# ---------------------------------------------------------------------------- EM
+
+TRUE_WEIGHTS = np.array([0.5, 0.3, 0.2])
+TRUE_MEANS = np.array([[0.0, 0.0, 0.0], [6.0, 0.0, 2.0], [0.0, 6.0, -3.0]])
+TRUE_COVARIANCES = np.array(
+    [
+        [[1.0, 0.5, 0.0], [0.5, 1.0, 0.2], [0.0, 0.2, 0.5]],
+        [[0.6, -0.2, 0.1], [-0.2, 0.4, 0.0], [0.1, 0.0, 0.3]],
+        [[0.3, 0.0, 0.0], [0.0, 0.8, -0.3], [0.0, -0.3, 0.5]],
+    ]
+)
+
+
+@pytest.mark.parametrize("init", list(GMMInit))
+def test_em_recovers_a_well_separated_mixture(init):
+    """With the means >= 6 standard deviations apart, a sample is misassigned with
+    probability < 1e-6, so EM's estimates are the per-component sample estimates, whose
+    standard errors are sqrt(w (1 - w) / N) for a weight, sqrt(Sigma_ii / N_k) for a mean
+    and sqrt((Sigma_ii Sigma_jj + Sigma_ij^2) / N_k) for a covariance entry (Gaussian data).
+    Five standard errors bound each of the 3 + 9 + 18 entries with a false alarm < 2e-5."""
+    rng = np.random.default_rng(11)
+    n_samples = 4000
+    labels = rng.choice(3, size=n_samples, p=TRUE_WEIGHTS)
+    X = np.empty((n_samples, 3))
+    for k in range(3):
+        X[labels == k] = rng.multivariate_normal(
+            TRUE_MEANS[k], TRUE_COVARIANCES[k], size=np.sum(labels == k)
+        )
+    # Time-based seeding on shuffled samples is a poor start: EM has to do the work.
+    fit = GaussianMixture.fit(X, 3, init=init, tol=1e-8, seed=3)
+    assert fit.converged
+    cost = np.linalg.norm(TRUE_MEANS[:, None] - fit.means[None], axis=2)
+    _, order = linear_sum_assignment(cost)
+    weights, means, covariances = fit.weights[order], fit.means[order], fit.covariances[order]
+    n_k = n_samples * TRUE_WEIGHTS
+    se_weights = np.sqrt(TRUE_WEIGHTS * (1 - TRUE_WEIGHTS) / n_samples)
+    assert np.all(np.abs(weights - TRUE_WEIGHTS) < 5 * se_weights)
+    variances = np.diagonal(TRUE_COVARIANCES, axis1=1, axis2=2)
+    se_means = np.sqrt(variances / n_k[:, None])
+    assert np.all(np.abs(means - TRUE_MEANS) < 5 * se_means)
+    se_covariances = np.sqrt(
+        (variances[:, :, None] * variances[:, None, :] + TRUE_COVARIANCES**2) / n_k[:, None, None]
+    )
+    assert np.all(np.abs(covariances - TRUE_COVARIANCES) < 5 * se_covariances)
+
+
+def overlapping_data(seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    centres = np.array([[0.0, 0.0], [1.5, 0.5], [0.5, 2.0], [2.5, 2.0]])
+    return np.concatenate(
+        [rng.multivariate_normal(c, [[0.6, 0.2], [0.2, 0.4]], size=150) for c in centres]
+    )
+
+
+@pytest.mark.parametrize("init", list(GMMInit))
+def test_em_matches_sklearn_from_the_same_start(init):
+    """Same start, same reg_covar, tol and stopping rule: scikit-learn's EM takes the same
+    steps, so both stop at the same iteration with the same parameters up to round-off."""
+    X = overlapping_data(5)
+    kwargs = {"init": init, "reg_covar": 1e-4, "seed": 9}
+    start = GaussianMixture.initial(X, 4, **kwargs)
+    fit = GaussianMixture.fit(X, 4, tol=1e-6, max_iter=1000, **kwargs)
+    assert fit.converged
+    assert fit.n_iter > 10  # overlapping components: the comparison covers many EM steps
+    reference = SklearnGaussianMixture(
+        n_components=4,
+        covariance_type="full",
+        reg_covar=1e-4,
+        tol=1e-6,
+        max_iter=1000,
+        weights_init=start.weights,
+        means_init=start.means,
+        precisions_init=np.linalg.inv(start.covariances),
+    ).fit(X)
+    assert reference.converged_
+    assert fit.n_iter == reference.n_iter_
+    assert abs(fit.log_likelihood - reference.score(X)) <= 1e-6 * abs(reference.score(X))
+    np.testing.assert_allclose(fit.means, reference.means_, atol=1e-6)
+    np.testing.assert_allclose(fit.covariances, reference.covariances_, atol=1e-6)
+
+
+def test_em_log_likelihood_is_that_of_the_returned_parameters_and_never_decreases():
+    X = overlapping_data(6)
+    history = [
+        GaussianMixture.fit(X, 4, max_iter=n, tol=1e-12, seed=1).log_likelihood
+        for n in range(1, 25)
+    ]
+    assert np.all(np.diff(history) >= -1e-12)  # EM's monotonicity
+    fit = GaussianMixture.fit(X, 4, max_iter=24, tol=1e-12, seed=1)
+    assert fit.log_likelihood == pytest.approx(np.mean(fit.log_density(X)), rel=1e-14)
+    assert not fit.converged and fit.n_iter == 24
+
+
+# -------------------------------------------------------------------- far away
+
+
+@pytest.mark.parametrize("distance", [1e3, 1e6, 1e100])
+def test_far_query_tends_to_the_component_of_largest_log_density(distance):
+    rng = np.random.default_rng(3)
+    mixture = random_mixture(rng, 4, 7)
+    input_indices = [0, 1, 2]
+    direction = rng.normal(size=3)
+    queries = mixture.means[:, input_indices].mean(axis=0) + distance * np.stack(
+        [direction, -direction, np.array([1.0, 0.0, 0.0]), np.array([0.0, -1.0, 1.0])]
+    ) / np.linalg.norm(direction)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        mean, covariance = mixture.condition(input_indices, queries)
+    assert np.all(np.isfinite(mean)) and np.all(np.isfinite(covariance))
+    for m, query in enumerate(queries):
+        np.linalg.cholesky(covariance[m])  # SPD
+        if distance <= 1e6:  # scipy's own log densities are exact here; not at 1e100
+            k = int(np.argmax(input_log_densities(mixture, input_indices, query)))
+        else:
+            k = int(
+                np.argmin(
+                    [
+                        (query - mu[input_indices])
+                        @ np.linalg.solve(
+                            sigma[np.ix_(input_indices, input_indices)], query - mu[input_indices]
+                        )
+                        / distance**2
+                        for mu, sigma in zip(mixture.means, mixture.covariances, strict=True)
+                    ]
+                )
+            )
+        expected_mean, expected_covariance = component_conditional(mixture, k, input_indices, query)
+        np.testing.assert_allclose(mean[m], expected_mean, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(covariance[m], expected_covariance, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("distance", [1e3, 1e6])
+def test_far_query_matches_gmr_package(distance):
+    """gmr's conditional mixture (its priors h_k and component conditionals) is the oracle.
+    Its ``to_mvn`` covariance is not: it evaluates sum_k h_k (Sigma_k + mu_k mu_k^T) - mu mu^T
+    literally, which loses |mu|^2 eps (~1e-4 at 1e6) to cancellation."""
+    rng = np.random.default_rng(4)
+    mixture = random_mixture(rng, 3, 5)
+    query = np.array([distance, -0.5 * distance])
+    mean, covariance = mixture.condition([1, 3], query)
+    expected = as_gmr(mixture).condition([1, 3], query)
+    k = int(np.argmax(expected.priors))
+    assert expected.priors[k] == 1.0  # far away, gmr's responsibilities are one-hot too
+    np.testing.assert_allclose(mean, expected.priors @ expected.means, rtol=1e-9)
+    np.testing.assert_allclose(covariance, expected.covariances[k], rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("distance", [1e3, 1e6])
+def test_policy_far_from_the_data_gives_finite_stabilising_gains(policy, demos, distance):
+    hand = demos[0][0][120]
+    queries = hand + distance * np.array([[-1.0, 0, 0], [0, 1.0, 0], [0, 0, -1.0], [1, 1, 1]])
+    A, B = double_integrator()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        command = policy(queries)
+    for field in ("x_des", "xd_des", "K_P", "K_V", "variance", "energy"):
+        assert np.all(np.isfinite(getattr(command, field))), field
+    assert np.all(command.variance > 0.0)
+    for m in range(len(command)):
+        K = np.hstack([command.K_P[m], command.K_V[m]])
+        assert np.all(np.linalg.eigvals(A - B @ K).real < 0.0)
+
+
+# ------------------------------------------------------------------------- policy
+
+
+def test_policy_returns_impedance_commands_of_the_right_shapes(policy, demos):
+    hands = demos[0][1][[10, 60, 110, 190]]
+    single = policy(hands[0])
+    assert isinstance(single, ImpedanceCommand)
+    assert single.x_des.shape == (3,) and single.xd_des.shape == (3,)
+    assert single.K_P.shape == (3, 3) and single.K_V.shape == (3, 3)
+    assert single.variance.shape == (6,) and single.energy.shape == (3,)
+    batch = policy(hands)
+    assert len(batch) == 4
+    assert batch.K_P.shape == (4, 3, 3) and batch.variance.shape == (4, 6)
+    assert batch.energy.shape == (4, 3)
+    for m, hand in enumerate(hands):
+        one = policy(hand)
+        for field in ("x_des", "xd_des", "K_P", "K_V", "variance", "energy"):
+            # The Riccati solve amplifies last-bit differences of the batched BLAS calls.
+            np.testing.assert_allclose(getattr(batch[m], field), getattr(one, field), rtol=1e-9)
+
+
+def test_policy_tracks_the_demonstrations(policy, demos):
+    """At demonstrated hand positions the GMR mean is close to the demonstrated EE state."""
+    hands, positions, velocities = demos
+    command = policy(hands[2])
+    assert np.max(np.abs(command.x_des - positions[2])) < 0.03  # [m]
+    rms_velocity_error = np.sqrt(np.mean((command.xd_des - velocities[2]) ** 2))
+    # Four components summarise bell-shaped speed profiles coarsely: the mean explains
+    # most, not all, of the demonstrated velocity.
+    assert rms_velocity_error < 0.5 * np.sqrt(np.mean(velocities[2] ** 2))
+
+
+def test_policy_gains_are_the_riccati_gains_of_the_inverse_covariance(policy, demos):
+    for hand in demos[0][3][[5, 70, 130, 180]]:
+        command = policy(hand)
+        _, sigma = policy.gmm.condition(policy.input_indices, hand)
+        Q = np.linalg.inv(sigma)
+        K_P, K_V = riccati_gains(0.5 * (Q + Q.T), policy.R)
+        np.testing.assert_allclose(command.K_P, K_P, rtol=1e-8, atol=1e-8 * np.abs(K_P).max())
+        np.testing.assert_allclose(command.K_V, K_V, rtol=1e-8, atol=1e-8 * np.abs(K_V).max())
+        np.testing.assert_allclose(command.variance, np.diag(sigma), rtol=1e-12)
+        Q_policy, R_policy = policy.penalties(hand)
+        np.testing.assert_allclose(Q_policy, Q, rtol=1e-8, atol=1e-8 * np.abs(Q).max())
+        assert np.array_equal(R_policy, policy.R)
+
+
+def test_default_R_is_the_mean_effort_rule(policy, demos):
+    velocities = np.concatenate(demos[2])
+    mean_energy = np.mean(velocities**2, axis=0) + 1e-4
+    np.testing.assert_allclose(policy.R, np.diag(0.1 / mean_energy), rtol=1e-12)
+    np.testing.assert_allclose(policy(demos[0][0][0]).energy, mean_energy, rtol=1e-12)
+
+
+def test_given_R_is_used_and_fit_overrides_the_constructor(demos):
+    R_constructor = np.diag([2.0, 3.0, 4.0])
+    R_fit = np.array([[1.0, 0.2, 0.0], [0.2, 1.0, 0.1], [0.0, 0.1, 2.0]])
+    policy = GMRPolicy(R=R_constructor, lambda_R=0.5).fit(*demos, seed=0)
+    np.testing.assert_array_equal(policy.R, R_constructor)
+    np.testing.assert_allclose(policy(demos[0][0][50]).energy, 0.5 / np.diag(R_constructor))
+    policy = GMRPolicy(R=R_constructor).fit(*demos, seed=0, R=R_fit)
+    np.testing.assert_array_equal(policy.R, R_fit)
+    hand = demos[0][0][50]
+    _, sigma = policy.gmm.condition(policy.input_indices, hand)
+    K_P, _ = riccati_gains(np.linalg.inv(sigma), R_fit)
+    np.testing.assert_allclose(policy(hand).K_P, K_P, rtol=1e-8, atol=1e-8 * np.abs(K_P).max())
+
+
+@pytest.mark.parametrize("sample", [60, 100, 150])  # mid-lift, pause, mid-carry
+def test_stiffness_stays_high_away_from_the_data(policy, demos, sample):
+    """Fig. 7, green: GMR's stiffness along x2 at 0.1, 0.2 and 0.5 m from a demonstrated hand
+    position along -x1 is as high as on the data (the covariance models variability, so it
+    tends to the conditional covariance of one component instead of growing)."""
+    hand = demos[0][0][sample]
+    points = hand - np.outer([0.0, 0.1, 0.2, 0.5], [1.0, 0.0, 0.0])
+    command = policy(points)
+    k_x2 = command.K_P[:, 1, 1]
+    assert np.max(k_x2[1:]) <= 2.0 * np.min(k_x2[1:])
+    assert np.min(k_x2[1:]) >= 0.5 * k_x2[0]
+    # At 0.5 m the responsibility is essentially on one component, the one of largest log
+    # density, and Sigma is that component's conditional covariance.
+    inputs = policy.input_indices
+    k = int(np.argmax(input_log_densities(policy.gmm, inputs, points[3])))
+    _, expected = component_conditional(policy.gmm, k, inputs, points[3])
+    _, sigma = policy.predict(points[3])
+    np.testing.assert_allclose(sigma, expected, rtol=1e-6, atol=1e-12)
+
+
+# ---------------------------------------------------------------------- bad input
+
+
+def test_bad_data_is_rejected_naming_the_field(demos):
+    hands, positions, velocities = (list(d) for d in demos)
+    with pytest.raises(InputError, match=r"^positions\[1\]: contains 1 NaN"):
+        bad = positions[1].copy()
+        bad[7, 2] = np.nan
+        GMRPolicy().fit(hands, [positions[0], bad, *positions[2:]], velocities)
+    with pytest.raises(InputError, match=r"^velocities\[0\]: length 199 differs"):
+        GMRPolicy().fit(hands, positions, [velocities[0][:-1], *velocities[1:]])
+    with pytest.raises(InputError, match=r"^velocities: expected a list of 5"):
+        GMRPolicy().fit(hands, positions, velocities[:4])
+    with pytest.raises(InputError, match=r"^inputs: 3 samples in total, fewer than n_comp"):
+        GMRPolicy().fit(hands[0][:3], positions[0][:3], velocities[0][:3], n_components=4)
+    with pytest.raises(InputError, match=r"^X: 3 samples, fewer than n_components = 4"):
+        GaussianMixture.fit(np.zeros((3, 2)), 4)
+    with pytest.raises(InputError, match=r"^X: contains 1 NaN"):
+        GaussianMixture.fit(np.array([[0.0, 1.0], [np.nan, 2.0], [1.0, 1.0]]), 2)
+    with pytest.raises(InputError, match=r"^X: fewer than n_components = 3 distinct"):
+        GaussianMixture.fit(np.ones((10, 2)), 3, seed=0)
+
+
+def test_bad_query_is_rejected_naming_the_field(policy):
+    with pytest.raises(InputError, match=r"^query: expected 3 input values per query, got 4"):
+        policy(np.zeros(4))
+    with pytest.raises(InputError, match=r"^query: contains 1 NaN"):
+        policy(np.array([0.9, np.nan, 0.0]))
+    with pytest.raises(InputError, match=r"^x_in: expected 3 values per query"):
+        policy.gmm.condition([0, 1, 2], np.zeros((2, 2)))
+    with pytest.raises(InputError, match=r"^input_indices: each index must lie in \[0, 9\)"):
+        policy.gmm.condition([0, 9], np.zeros(2))
+    with pytest.raises(NotFittedError):
+        GMRPolicy()(np.zeros(3))
+
+
+def test_overflowing_query_is_an_error_not_a_nan():
+    mixture = GaussianMixture(
+        np.array([1.0]), np.zeros((1, 2)), np.array([[[1.0, 2.0], [2.0, 5.0]]])
+    )
+    with np.errstate(all="ignore"), pytest.raises(InputError, match=r"^x_in: query 0 .* overflows"):
+        mixture.condition([0], np.array([1.7e308]))
+
+
+@pytest.mark.parametrize(
+    ("R", "error", "message"),
+    [
+        (np.diag([1.0, -1.0, 1.0]), NotSPDError, r"^R: not positive definite"),
+        (np.array([[1.0, 0.5, 0], [0, 1.0, 0], [0, 0, 1.0]]), NotSPDError, r"^R: not symmetric"),
+        (np.eye(2), InputError, r"^R: expected shape \(3, 3\)"),
+    ],
+)
+def test_bad_R_is_rejected(demos, R, error, message):
+    with pytest.raises(error, match=message):
+        GMRPolicy(R=R)
+    with pytest.raises(error, match=message):
+        GMRPolicy().fit(*demos, R=R)
+
+
+def test_bad_mixture_parameters_are_rejected():
+    good = {"weights": np.array([0.5, 0.5]), "means": np.zeros((2, 2))}
+    with pytest.raises(InputError, match=r"^covariances\[1\]: not positive definite"):
+        GaussianMixture(covariances=np.array([np.eye(2), -np.eye(2)]), **good)
+    with pytest.raises(InputError, match=r"^weights: must sum to 1"):
+        GaussianMixture(np.array([0.5, 0.6]), np.zeros((2, 2)), np.array([np.eye(2)] * 2))
