@@ -117,10 +117,10 @@
   </contact>
 
   <actuator>
-    <motor class="wam" name="motor1" joint="joint1" ctrlrange="-60 60"/>
-    <motor class="wam" name="motor2" joint="joint2" ctrlrange="-60 60"/>
-    <motor class="wam" name="motor3" joint="joint3" ctrlrange="-45 45"/>
-    <motor class="wam" name="motor4" joint="joint4" ctrlrange="-30 30"/>
+    <motor class="wam" name="motor1" joint="joint1" ctrlrange="-62.6 62.6"/>
+    <motor class="wam" name="motor2" joint="joint2" ctrlrange="-84.2 84.2"/>
+    <motor class="wam" name="motor3" joint="joint3" ctrlrange="-50.1 50.1"/>
+    <motor class="wam" name="motor4" joint="joint4" ctrlrange="-26.8 26.8"/>
     <motor class="wam" name="motor5" joint="joint5" ctrlrange="-6.75 6.75"/>
     <motor class="wam" name="motor6" joint="joint6" ctrlrange="-6.75 6.75"/>
     <motor class="wam" name="motor7" joint="joint7" ctrlrange="-1.36 1.36"/>

@@ -36,6 +36,7 @@ ASSETS_ENV = "WAM_MIC_ASSETS"
 """Environment variable naming an ``assets`` directory that holds ``barrett_wam/wam.xml``."""
 
 _WAM_XML = Path("barrett_wam") / "wam.xml"
+_SINGULAR_RTOL = 1e-12  # eigenvalue ratio of J M^-1 J^T below which Lambda is not computed
 
 
 def wam_xml_path() -> Path:
@@ -136,20 +137,23 @@ def task_inertia(J: np.ndarray, M: np.ndarray) -> np.ndarray:
 
     Args:
         J: task Jacobian, shape (k, 7), e.g. the translational rows ``J[:3]`` [m/rad].
-        M: joint-space mass matrix, shape (7, 7), [kg m^2].
+        M: joint-space mass matrix, shape (7, 7), symmetric positive definite, [kg m^2].
 
     Returns:
-        ``Lambda``, shape (k, k), symmetric; [kg] for a translational task.
+        ``Lambda``, shape (k, k), symmetric positive definite; [kg] for a translational task.
 
     Raises:
-        InputError: ``J M^-1 J^T`` is singular (the task Jacobian has lost rank).
+        InputError: ``J M^-1 J^T`` is singular to working precision (``J`` has lost rank).
     """
     inverse_inertia = J @ np.linalg.solve(M, J.T)
-    try:
-        Lambda = np.linalg.inv(inverse_inertia)
-    except np.linalg.LinAlgError:
-        raise InputError("task Jacobian is rank-deficient: J M^-1 J^T is singular") from None
-    return 0.5 * (Lambda + Lambda.T)
+    # The eigendecomposition both inverts the symmetric matrix and exposes a lost rank,
+    # which np.linalg.inv would return as huge, meaningless numbers.
+    eigenvalues, eigenvectors = np.linalg.eigh(0.5 * (inverse_inertia + inverse_inertia.T))
+    if eigenvalues[0] <= _SINGULAR_RTOL * eigenvalues[-1]:
+        raise InputError(
+            f"task Jacobian is rank-deficient: J M^-1 J^T has eigenvalues {eigenvalues}"
+        )
+    return (eigenvectors / eigenvalues) @ eigenvectors.T
 
 
 class WamModel:
@@ -286,7 +290,8 @@ class WamModel:
         Rows and columns are ordered as :meth:`jacobian` (linear, then angular).
 
         Raises:
-            InputError: at a singularity (``J`` of rank < 6), e.g. with ``q6 = 0``.
+            InputError: at a singularity (``J`` of rank < 6), e.g. at ``q = 0``, where the axes of
+                joints 1 and 3, and of 5 and 7, line up.
         """
         return task_inertia(self.jacobian(q), self.mass_matrix(q))
 
