@@ -20,7 +20,7 @@ DH_D = np.array([0.0, 0.0, 0.55, 0.0, 0.3, 0.0, 0.0609])
 
 
 def dh_forward(q: np.ndarray) -> np.ndarray:
-    """Pose of DH frame 7 in DH frame 0, shape (4, 4): prod_i Rz(q_i) Tz(d_i) Tx(a_i) Rx(alpha_i)."""
+    """Pose of DH frame 7 in DH frame 0, shape (4, 4): prod Rz(q_i) Tz(d_i) Tx(a_i) Rx(alpha_i)."""
     T = np.eye(4)
     for theta, d, a, alpha in zip(q, DH_D, DH_A, DH_ALPHA, strict=True):
         ct, st, ca, sa = np.cos(theta), np.sin(theta), np.cos(alpha), np.sin(alpha)
