@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -49,6 +49,13 @@ class ImpedanceCommand:
             variance=self.variance[index],
             energy=self.energy[index],
         )
+
+    @classmethod
+    def concatenate(cls, commands) -> ImpedanceCommand:
+        """One batch from a sequence of batches (or, stacked, of single commands)."""
+        commands = list(commands)
+        join = np.stack if commands[0].x_des.ndim == 1 else np.concatenate
+        return cls(**{f.name: join([getattr(c, f.name) for c in commands]) for f in fields(cls)})
 
     def force(self, x, xd) -> np.ndarray:
         """Impedance force ``F = K_P (x_des - x) + K_V (xd_des - xd)``, shape (3,) [N] (or

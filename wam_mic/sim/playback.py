@@ -53,9 +53,11 @@ class HandPlayback:
     Args:
         time: sample times, shape (T,), [s], strictly increasing.
         positions: hand positions, shape (T, 3), [m].
+        hold: hold each sample until the next one (zero-order hold) instead of interpolating.
     """
 
-    def __init__(self, time, positions) -> None:
+    def __init__(self, time, positions, *, hold: bool = False) -> None:
+        self.hold = hold
         self.time = finite_array(time, "hand.time", ndim=1)
         self.positions = finite_array(positions, "hand.positions", ndim=2)
         if self.positions.shape != (len(self.time), 3):
@@ -71,6 +73,13 @@ class HandPlayback:
         position = np.asarray(position, dtype=float)
         return cls([0.0, duration], np.stack([position, position]))
 
+    @classmethod
+    def held_at_each(cls, positions, duration: float) -> HandPlayback:
+        """A hand held at each of ``positions`` (K, 3) [m] in turn, ``duration`` [s] each."""
+        positions = np.asarray(positions, dtype=float)
+        time = duration * np.arange(len(positions) + 1)
+        return cls(time, np.vstack([positions, positions[-1:]]), hold=True)
+
     @property
     def duration(self) -> float:
         """Time of the last sample, [s]."""
@@ -79,5 +88,8 @@ class HandPlayback:
     def __call__(self, t) -> np.ndarray:
         """Hand position(s) at time(s) ``t``: shape (3,) for a scalar, (N, 3) for (N,), [m]."""
         t = np.asarray(t, dtype=float)
+        if self.hold:
+            index = np.clip(np.searchsorted(self.time, t, side="right") - 1, 0, len(self.time) - 1)
+            return self.positions[index]
         columns = [np.interp(t, self.time, self.positions[:, i]) for i in range(3)]
         return np.stack(columns, axis=-1)

@@ -3,36 +3,16 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
 from wam_mic._validate import finite_array, positive_scalar
 from wam_mic.errors import InputError
 from wam_mic.policy.command import ImpedanceCommand
+from wam_mic.sim.log import TickLog
 from wam_mic.sim.playback import ForcePulse, HandPlayback, pulse_forces
 
 Policy = Callable[[np.ndarray], ImpedanceCommand]
-
-
-@dataclass(frozen=True)
-class PointMassRollout:
-    """Every tick of a unit-mass rollout; N ticks."""
-
-    time: np.ndarray
-    """Tick times, shape (N,), [s]."""
-    hand: np.ndarray
-    """Policy input (the human hand), shape (N, 3), [m]."""
-    x: np.ndarray
-    """EE position at the start of each tick, shape (N, 3), [m]."""
-    xd: np.ndarray
-    """EE velocity at the start of each tick, shape (N, 3), [m/s]."""
-    u: np.ndarray
-    """Impedance force (= commanded acceleration), shape (N, 3), [N]."""
-    f_ext: np.ndarray
-    """External perturbation force, shape (N, 3), [N]."""
-    command: ImpedanceCommand
-    """The policy's command at each tick (a batch of N)."""
 
 
 def simulate_pointmass(
@@ -45,7 +25,7 @@ def simulate_pointmass(
     xd0=None,
     perturbations: Sequence[ForcePulse] = (),
     chunk: int = 2000,
-) -> PointMassRollout:
+) -> TickLog:
     """Drive a unit mass with a policy's impedance force, ``xdd = F + F_ext``.
 
     At every tick (``dt``, 1 kHz by default) the policy is queried with the hand position and
@@ -68,9 +48,7 @@ def simulate_pointmass(
     time = np.arange(round(duration / dt) + 1) * dt
     inputs = hand(time)
     parts = [policy(inputs[i : i + chunk]) for i in range(0, len(time), chunk)]
-    command = ImpedanceCommand(
-        **{name: np.concatenate([getattr(p, name) for p in parts]) for name in parts[0].__dict__}
-    )
+    command = ImpedanceCommand.concatenate(parts)
     x = np.empty((len(time), 3))
     xd = np.empty((len(time), 3))
     x[0] = command.x_des[0] if x0 is None else _state(x0, "x0")
@@ -84,7 +62,7 @@ def simulate_pointmass(
             a = u[n] + f_ext[n]
             x[n + 1] = x[n] + dt * xd[n] + 0.5 * dt**2 * a
             xd[n + 1] = xd[n] + dt * a
-    return PointMassRollout(time=time, hand=inputs, x=x, xd=xd, u=u, f_ext=f_ext, command=command)
+    return TickLog(time=time, hand=inputs, x=x, xd=xd, command=command, u=u, f_ext=f_ext)
 
 
 def _state(value, field: str) -> np.ndarray:

@@ -1,0 +1,55 @@
+"""The wam-mic command line: runs write their outputs; bad input exits 2 with one line."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from wam_mic.cli import main
+
+
+def test_run_transport_writes_a_summary(tmp_path, capsys):
+    assert main(["run", "transport", "--out", str(tmp_path / "out"), "--seed", "3"]) == 0
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["scenario"] == "transport" and summary["seed"] == 3
+    assert summary["parameters"]["policy"]["lambda_R"] == 0.1
+    assert set(summary["tracking"]["rms_position_m"]) == {"x1", "x2", "x3", "norm"}
+    assert summary["tracking"]["rms_position_m"]["norm"] <= 5e-3
+    assert set(summary["gains"]["peak_time_s"]) == {"x1", "x2", "x3"}
+    assert [p["name"] for p in summary["uncertainty"]["points"]["gp"]] == ["p1", "p2", "p3"]
+    assert summary["real_time_factor"] > 0
+    assert "tracking RMS position error" in capsys.readouterr().out
+    assert not list((tmp_path / "out").glob("*.tmp"))
+
+
+def test_list_names_the_bundled_scenarios(capsys):
+    assert main(["list"]) == 0
+    assert "transport" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        (None, "no such scenario"),
+        ("bogus = 1\n", "unknown key 'bogus'"),
+        ("[demonstrations]\nfiles = ['missing.npz']\n", "missing.npz: no such demonstration"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line_and_no_traceback(tmp_path, content, message):
+    target = "no_such_scenario"
+    if content is not None:
+        target = str(tmp_path / "bad.toml")
+        (tmp_path / "bad.toml").write_text(content)
+    out = tmp_path / "out"
+    process = subprocess.run(
+        [sys.executable, "-m", "wam_mic.cli", "run", target, "--out", str(out)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert process.returncode == 2
+    assert message in process.stderr
+    assert "Traceback" not in process.stderr
+    assert len(process.stderr.strip().splitlines()) == 1
+    assert not out.exists()  # nothing half-written

@@ -1,0 +1,63 @@
+"""Scenario files: every bundled one loads, bad keys and values are one-line errors."""
+
+import pytest
+
+from wam_mic import InputError
+from wam_mic.experiments import bundled_scenarios, load_scenario
+from wam_mic.experiments.scenario import SCENARIO_DIR
+
+
+def test_every_bundled_scenario_loads(repo_root):
+    assert SCENARIO_DIR == repo_root / "scenarios"
+    names = bundled_scenarios()
+    assert "transport" in names
+    for name, description in names.items():
+        scenario = load_scenario(name)
+        assert scenario.name == name
+        assert description and not description.startswith("(invalid")
+        for path in scenario.demonstration_paths():
+            assert path.is_file(), path
+
+
+def test_transport_writes_out_the_papers_defaults():
+    p = load_scenario("transport").policy
+    assert (p.lambda_R, p.lambda_E, p.length_scale, p.signal_variance, p.noise_variance) == (
+        0.1,
+        1e-4,
+        0.1,
+        0.1,
+        1e-3,
+    )
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("bogus = 1", "unknown key 'bogus'; valid keys are name, description, seed"),
+        ("[plant]\nkind = 'robot'", "plant.kind: 'robot' is not one of 'pointmass', 'wam'"),
+        ("[plant]\nmass = 1.0", "plant: unknown key 'mass'; valid keys are kind, dt"),
+        ("[policy]\nlambda_R = -1.0", "policy.lambda_R: must be > 0"),
+        ("[policy]\nlambda_R = 'big'", "policy.lambda_R: expected a number"),
+        ("seed = 1.5", "seed: expected an integer"),
+        (
+            "[[perturbations]]\nforce = [1, 2, 3]",
+            r"perturbations\[0\]: missing required key 'start'",
+        ),
+        ("[[perturbations]]\nstart = 1.0\nforce = [1, 2]", r"force: expected 3 values, got 2"),
+        ("[demonstrations]\nfiles = []", "demonstrations.files: needs at least one file"),
+        ("[uncertainty]\ndirection = [0, 0, 0]", "uncertainty.direction: must not be the zero"),
+        ("x = [", "not valid TOML"),
+    ],
+)
+def test_bad_scenarios_are_one_line_errors_naming_the_file_and_key(tmp_path, text, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(text + "\n")
+    with pytest.raises(InputError, match=message) as excinfo:
+        load_scenario(path)
+    assert str(path) in str(excinfo.value)
+    assert "\n" not in str(excinfo.value)
+
+
+def test_unknown_scenario_name_lists_the_bundled_ones():
+    with pytest.raises(InputError, match=r"no such scenario; bundled ones are .*transport"):
+        load_scenario("no_such_scenario")

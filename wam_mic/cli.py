@@ -1,0 +1,86 @@
+"""The ``wam-mic`` command line: run scenarios, list them."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from wam_mic.errors import InputError
+
+EXIT_OK, EXIT_BAD_INPUT = 0, 2
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="wam-mic",
+        description="Uncertainty-aware minimal intervention control (Silvério et al., IROS 2018).",
+    )
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    run = commands.add_parser("run", help="run a scenario headless and write its outputs")
+    run.add_argument("scenario", metavar="SCENARIO_OR_PATH", help="bundled name or a TOML file")
+    run.add_argument("--out", type=Path, help="output folder (default: runs/<scenario>)")
+    run.add_argument("--seed", type=int, help="override the scenario's seed")
+
+    commands.add_parser("list", help="list the bundled scenarios")
+    return parser
+
+
+def _run(args) -> int:
+    from wam_mic.experiments import load_scenario, run, write_outputs
+
+    scenario = load_scenario(args.scenario)
+    out_dir = args.out or Path("runs") / scenario.name
+    result = run(scenario, seed=args.seed)
+    write_outputs(result, out_dir)
+    s = result.summary
+    print(
+        f"{scenario.name}: {s['ticks']} ticks, {s['simulated_time_s']:.2f} s simulated "
+        f"in {s['wall_time_s']:.2f} s (real-time factor {s['real_time_factor']:.1f})"
+    )
+    if s["tracking"]:
+        rms = s["tracking"]["rms_position_m"]
+        print(
+            f"  tracking RMS position error {1e3 * rms['norm']:.2f} mm "
+            f"(x1 {1e3 * rms['x1']:.2f}, x2 {1e3 * rms['x2']:.2f}, x3 {1e3 * rms['x3']:.2f})"
+        )
+    peaks = s["gains"]
+    print(
+        "  peak stiffness "
+        + ", ".join(
+            f"{axis} {peaks['max_stiffness'][axis]:.1f} N/m at {peaks['peak_time_s'][axis]:.2f} s"
+            for axis in ("x1", "x2", "x3")
+        )
+    )
+    print(f"  wrote {out_dir / 'summary.json'}")
+    return EXIT_OK
+
+
+def _list(_args) -> int:
+    from wam_mic.experiments import bundled_scenarios
+
+    scenarios = bundled_scenarios()
+    width = max(map(len, scenarios), default=0)
+    for name, description in scenarios.items():
+        print(f"{name:<{width}}  {description}")
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; returns the exit code (0 success, 2 bad input)."""
+    args = _parser().parse_args(argv)
+    try:
+        return {"run": _run, "list": _list}[args.command](args)
+    except InputError as exc:
+        print(f"wam-mic: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+def entry_point() -> None:
+    """The console script: exit with :func:`main`'s code."""
+    sys.exit(main())
+
+
+if __name__ == "__main__":
+    entry_point()

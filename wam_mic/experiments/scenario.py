@@ -1,0 +1,302 @@
+"""Scenarios: TOML files read into frozen dataclasses, every key checked.
+
+A scenario names the plant (the paper's unit mass or the simulated WAM), the policy (the
+proposed GP policy or the GMM/GMR baseline) with all its parameters, the demonstrations it
+learns from, how the human hand moves during the run, the perturbations, and the points at
+which the gains are probed for uncertainty. Paths inside a scenario are relative to its file.
+An unknown key is an error that names it and lists the valid keys.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, get_args, get_origin, get_type_hints
+
+from wam_mic.errors import InputError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+SCENARIO_DIR = Path(__file__).resolve().parents[2] / "scenarios"
+"""The bundled scenarios' folder, at the top of the repository."""
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """What the policy controls."""
+
+    kind: Literal["pointmass", "wam"] = "pointmass"
+    """``"pointmass"``: the paper's unit-mass EE (its MATLAB setting); ``"wam"``: the 7-DoF
+    Barrett WAM in MuJoCo."""
+    dt: float = 0.001
+    """Control and physics tick, [s]."""
+    compensation: Literal["unit_mass", "impedance"] = "unit_mass"
+    """WAM only: ``"unit_mass"`` makes the EE behave as the paper's unit mass
+    (``F = Lambda u + mu``); ``"impedance"`` applies ``F = u`` directly."""
+    bag_mass: float = 0.3
+    """WAM only: mass of the carried bag, [kg]."""
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    """The policy and its parameters (the paper's defaults, Sec. IV-A and IV-D)."""
+
+    kind: Literal["gp", "gmm"] = "gp"
+    """``"gp"``: the proposed uncertainty-aware policy; ``"gmm"``: the GMM/GMR baseline."""
+    lambda_R: float = 0.1
+    """Effort weight of Eq. (11)."""
+    lambda_E: float = 1e-4
+    """Energy regulariser of Eq. (11), [m^2/s^2]."""
+    length_scale: float = 0.1
+    """GP kernel length scale, [m]."""
+    signal_variance: float = 0.1
+    """GP kernel variance (the variance far from the data)."""
+    noise_variance: float = 1e-3
+    """GP observation noise variance."""
+    mean: Literal["centroid", "zero", "constant"] = "centroid"
+    """GP prior mean (see :class:`wam_mic.policy.UncertaintyAwareParameters`)."""
+    optimize: bool = False
+    """Learn the GP hyperparameters by maximum marginal likelihood."""
+    n_components: int = 4
+    """GMM only: number of Gaussian components."""
+
+
+@dataclass(frozen=True)
+class DemonstrationsConfig:
+    """Which demonstrations the policy learns from."""
+
+    files: tuple[str, ...] = ("data/synthetic_transport.npz",)
+    """Demonstration files (NPZ or CSV), relative to the scenario file."""
+    gp_uses: int = 1
+    """How many of ``files`` (the first ones) the GP policy learns from; the paper uses one."""
+    playback: int = 0
+    """Index in ``files`` of the demonstration whose hand motion is played back and whose EE
+    path is the reference for tracking errors."""
+
+
+@dataclass(frozen=True)
+class HandConfig:
+    """How the human hand moves during the run."""
+
+    kind: Literal["playback", "hold"] = "playback"
+    """``"playback"``: replay the demonstrated hand; ``"hold"``: hold it at each of
+    :attr:`UncertaintyConfig` 's probe points in turn."""
+    hold_duration: float = 2.0
+    """``"hold"`` only: time at each probe point, [s]."""
+
+
+@dataclass(frozen=True)
+class PerturbationConfig:
+    """One external force pulse on the EE (the paper's Fig. 5)."""
+
+    start: float
+    """Onset, [s]."""
+    duration: float = 0.1
+    """Length, [s]."""
+    force: tuple[float, float, float] = (-50.0, -50.0, -50.0)
+    """Force in the task frame, [N]."""
+
+
+@dataclass(frozen=True)
+class UncertaintyConfig:
+    """Where the gains are probed away from the data (Sec. IV-C, Fig. 7)."""
+
+    origin: tuple[float, float, float] = (0.9162, 0.1053, -0.1760)
+    """A demonstrated hand position, [m]."""
+    direction: tuple[float, float, float] = (-1.0, 0.0, 0.0)
+    """Direction of the probe points from ``origin`` (normalised), the paper's -x1."""
+    distances: tuple[float, ...] = (0.1, 0.2, 0.5)
+    """Distances of p1, p2, p3 from ``origin``, [m]."""
+    compare_baseline: bool = False
+    """Also fit the GMM/GMR baseline and probe it at the same points (Fig. 7)."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One experiment, as read from a TOML file."""
+
+    name: str
+    """Short name, the file's stem by default."""
+    description: str = ""
+    """One line: what the scenario shows, and which figure of the paper."""
+    seed: int = 0
+    """Seed of everything random in the run."""
+    duration: float | None = None
+    """Simulated time, [s]; by default that of the hand's motion."""
+    plant: PlantConfig = field(default_factory=PlantConfig)
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    demonstrations: DemonstrationsConfig = field(default_factory=DemonstrationsConfig)
+    hand: HandConfig = field(default_factory=HandConfig)
+    perturbations: tuple[PerturbationConfig, ...] = ()
+    uncertainty: UncertaintyConfig = field(default_factory=UncertaintyConfig)
+    base_dir: Path = SCENARIO_DIR
+    """Folder against which relative paths are resolved (the scenario file's)."""
+
+    def demonstration_paths(self) -> list[Path]:
+        """The demonstration files, resolved against :attr:`base_dir`."""
+        return [(self.base_dir / f).resolve() for f in self.demonstrations.files]
+
+    def to_dict(self) -> dict[str, Any]:
+        """All parameters as plain JSON-able data (for ``summary.json``)."""
+        data = dataclasses.asdict(self)
+        data["base_dir"] = str(self.base_dir)
+        return data
+
+
+def _convert(value: Any, hint: Any, where: str) -> Any:
+    """Check and convert one TOML value against a type hint; raise naming ``where``."""
+    origin = get_origin(hint)
+    if dataclasses.is_dataclass(hint):
+        if not isinstance(value, dict):
+            raise InputError(f"{where}: expected a table, got {type(value).__name__}")
+        return _build(hint, value, where)
+    if origin is Literal:
+        if value not in get_args(hint):
+            choices = ", ".join(repr(a) for a in get_args(hint))
+            raise InputError(f"{where}: {value!r} is not one of {choices}")
+        return value
+    if origin is tuple:
+        args = get_args(hint)
+        if not isinstance(value, list):
+            raise InputError(f"{where}: expected an array, got {type(value).__name__}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(v, args[0], f"{where}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise InputError(f"{where}: expected {len(args)} values, got {len(value)}")
+        pairs = enumerate(zip(value, args, strict=True))
+        return tuple(_convert(v, a, f"{where}[{i}]") for i, (v, a) in pairs)
+    if origin is not None and type(None) in get_args(hint):  # Optional[X]
+        inner = next(a for a in get_args(hint) if a is not type(None))
+        return _convert(value, inner, where)
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise InputError(f"{where}: expected true or false, got {value!r}")
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise InputError(f"{where}: expected an integer, got {value!r}")
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise InputError(f"{where}: expected a number, got {value!r}")
+        return float(value)
+    if hint is str:
+        if not isinstance(value, str):
+            raise InputError(f"{where}: expected a string, got {value!r}")
+        return value
+    raise TypeError(f"unsupported scenario field type {hint!r} at {where}")  # a bug, not input
+
+
+def _build(cls: type, table: dict[str, Any], where: str):
+    hints = get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls) if f.name != "base_dir"]
+    unknown = sorted(set(table) - set(names))
+    if unknown:
+        prefix = f"{where}: " if where else ""
+        raise InputError(f"{prefix}unknown key {unknown[0]!r}; valid keys are {', '.join(names)}")
+    required = [
+        f.name
+        for f in dataclasses.fields(cls)
+        if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+    ]
+    missing = [name for name in required if name not in table]
+    if missing:
+        prefix = f"{where}: " if where else ""
+        raise InputError(f"{prefix}missing required key {missing[0]!r}")
+    values = {}
+    for name in names:
+        if name in table:
+            values[name] = _convert(table[name], hints[name], f"{where}.{name}" if where else name)
+    return cls(**values)
+
+
+def _check(scenario: Scenario, source: str) -> None:
+    """Value checks that types alone do not express."""
+
+    def fail(message: str):
+        raise InputError(f"{source}: {message}")
+
+    if scenario.plant.dt <= 0 or scenario.plant.dt > 0.01:
+        fail(f"plant.dt: must be in (0, 0.01] s, got {scenario.plant.dt}")
+    if scenario.plant.bag_mass < 0:
+        fail(f"plant.bag_mass: must be >= 0 kg, got {scenario.plant.bag_mass}")
+    for name in ("lambda_R", "lambda_E", "length_scale", "signal_variance", "noise_variance"):
+        if getattr(scenario.policy, name) <= 0:
+            fail(f"policy.{name}: must be > 0, got {getattr(scenario.policy, name)}")
+    if scenario.policy.n_components < 1:
+        fail(f"policy.n_components: must be >= 1, got {scenario.policy.n_components}")
+    demos = scenario.demonstrations
+    if not demos.files:
+        fail("demonstrations.files: needs at least one file")
+    if not 1 <= demos.gp_uses <= len(demos.files):
+        fail(f"demonstrations.gp_uses: must be in 1..{len(demos.files)}, got {demos.gp_uses}")
+    if not 0 <= demos.playback < len(demos.files):
+        fail(f"demonstrations.playback: must be in 0..{len(demos.files) - 1}, got {demos.playback}")
+    if scenario.duration is not None and scenario.duration <= 0:
+        fail(f"duration: must be > 0 s, got {scenario.duration}")
+    if scenario.hand.hold_duration <= 0:
+        fail(f"hand.hold_duration: must be > 0 s, got {scenario.hand.hold_duration}")
+    for i, pulse in enumerate(scenario.perturbations):
+        if pulse.start < 0 or pulse.duration <= 0:
+            fail(f"perturbations[{i}]: start must be >= 0 and duration > 0 s")
+    probe = scenario.uncertainty
+    if sum(d * d for d in probe.direction) == 0:
+        fail("uncertainty.direction: must not be the zero vector")
+    if any(d < 0 for d in probe.distances):
+        fail("uncertainty.distances: must be >= 0 m")
+
+
+def scenario_from_dict(
+    table: dict[str, Any], *, name: str, base_dir: Path, source: str
+) -> Scenario:
+    """Build a :class:`Scenario` from parsed TOML; errors name ``source`` and the key."""
+    table = {"name": name, **table}
+    try:
+        scenario = _build(Scenario, table, "")
+    except InputError as exc:
+        raise InputError(f"{source}: {exc}") from None
+    scenario = dataclasses.replace(scenario, base_dir=base_dir)
+    _check(scenario, source)
+    return scenario
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Read a scenario by bundled name (``"transport"``) or from a TOML file path.
+
+    Raises:
+        InputError: no such scenario, unreadable TOML, an unknown key, or a bad value; the
+            message names the file and the key.
+    """
+    path = Path(name_or_path)
+    if path.suffix != ".toml" and not path.exists():
+        path = SCENARIO_DIR / f"{name_or_path}.toml"
+        if not path.is_file():
+            raise InputError(
+                f"{name_or_path}: no such scenario; bundled ones are "
+                f"{', '.join(bundled_scenarios()) or 'none'}"
+            )
+    if not path.is_file():
+        raise InputError(f"{path}: no such scenario file")
+    try:
+        table = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: not valid TOML ({exc})") from None
+    return scenario_from_dict(
+        table, name=path.stem, base_dir=path.resolve().parent, source=str(path)
+    )
+
+
+def bundled_scenarios() -> dict[str, str]:
+    """The bundled scenarios: name -> one-line description."""
+    out = {}
+    for path in sorted(SCENARIO_DIR.glob("*.toml")):
+        try:
+            out[path.stem] = load_scenario(path).description
+        except InputError as exc:
+            out[path.stem] = f"(invalid: {exc})"
+    return out

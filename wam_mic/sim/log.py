@@ -1,0 +1,42 @@
+"""The per-tick record of a simulated run, shared by the unit-mass and the WAM simulations."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from wam_mic.policy.command import ImpedanceCommand
+
+
+@dataclass(frozen=True)
+class TickLog:
+    """Every tick of a run, N ticks; task-frame quantities in [m], [m/s], [N]."""
+
+    time: np.ndarray
+    """Tick times, shape (N,), [s]."""
+    hand: np.ndarray
+    """Policy input, the human hand position, shape (N, 3), [m]."""
+    x: np.ndarray
+    """EE position at the start of each tick, shape (N, 3), [m]."""
+    xd: np.ndarray
+    """EE linear velocity at the start of each tick, shape (N, 3), [m/s]."""
+    command: ImpedanceCommand
+    """The policy's command at each tick (a batch of N): x_des, xd_des, K_P, K_V, variance,
+    energy."""
+    u: np.ndarray
+    """Impedance command ``K_P (x_des - x) + K_V (xd_des - xd)``, shape (N, 3), [N] per unit
+    mass (the commanded acceleration, [m/s^2])."""
+    f_ext: np.ndarray
+    """External perturbation force on the EE, shape (N, 3), [N]."""
+    q: np.ndarray | None = None
+    """WAM only: joint positions, shape (N, 7), [rad]."""
+    qd: np.ndarray | None = None
+    """WAM only: joint velocities, shape (N, 7), [rad/s]."""
+    tau: np.ndarray | None = None
+    """WAM only: applied joint torques after saturation, shape (N, 7), [N m]."""
+    tau_max: np.ndarray | None = None
+    """WAM only: actuator torque limits, shape (7,), [N m]."""
+
+    def __len__(self) -> int:
+        return len(self.time)
