@@ -79,8 +79,10 @@ N_DEMOS, N_SAMPLES, DURATION = 5, 200, 8.0
 @pytest.fixture(scope="module")
 def demos():
     """Five noisy copies of a smooth lift (0.3 m along x3, 0.5-2.5 s) then carry (0.6 m along
-    x2, 3.5-7.5 s): per-copy jitter of timing (50 ms), amplitude (3 %) and start (1 cm); the
-    hand is the EE plus a constant offset plus 5 mm of white noise."""
+    x2, 3.5-7.5 s) with a slow 1 cm sideways sway along x1: per-copy jitter of timing (50 ms),
+    amplitude (3 %), sway phase and start (1 cm); the hand is the EE plus a constant offset
+    plus 5 mm of white noise, and the recorded EE velocity carries 2 mm/s of sensor noise
+    (without it, motionless phases have a velocity variance of exactly reg_covar)."""
     rng = np.random.default_rng(2018)
     t = np.linspace(0.0, DURATION, N_SAMPLES)
     hands, positions, velocities = [], [], []
@@ -89,11 +91,14 @@ def demos():
         s2, ds2 = min_jerk(t, 3.5 + rng.normal(0, 0.05), 7.5 + rng.normal(0, 0.05))
         lift, carry = 0.3 * (1 + rng.normal(0, 0.03)), 0.6 * (1 + rng.normal(0, 0.03))
         start = np.array([0.55, -0.2, -0.45]) + rng.normal(0, 0.01, 3)
-        x = start + np.stack([np.zeros_like(t), carry * s2, lift * s3], axis=1)
-        xd = np.stack([np.zeros_like(t), carry * ds2, lift * ds3], axis=1)
+        sway, phase = 0.01 * (1 + rng.normal(0, 0.1)), rng.uniform(0, 2 * np.pi)
+        omega = 2 * np.pi / DURATION
+        x1 = sway * np.sin(omega * t + phase)
+        x = start + np.stack([x1, carry * s2, lift * s3], axis=1)
+        xd = np.stack([sway * omega * np.cos(omega * t + phase), carry * ds2, lift * ds3], axis=1)
         hands.append(x + HAND_OFFSET + rng.normal(0, 0.005, x.shape))
         positions.append(x)
-        velocities.append(xd)
+        velocities.append(xd + rng.normal(0, 0.002, xd.shape))
     return hands, positions, velocities
 
 
@@ -437,6 +442,8 @@ def test_bad_query_is_rejected_naming_the_field(policy):
         policy.gmm.condition([0, 1, 2], np.zeros((2, 2)))
     with pytest.raises(InputError, match=r"^input_indices: each index must lie in \[0, 9\)"):
         policy.gmm.condition([0, 9], np.zeros(2))
+    with pytest.raises(InputError, match=r"^x_in: the batch of queries is empty"):
+        policy.gmm.condition([0, 1, 2], np.zeros((0, 3)))
     with pytest.raises(NotFittedError):
         GMRPolicy()(np.zeros(3))
 
@@ -462,6 +469,19 @@ def test_bad_R_is_rejected(demos, R, error, message):
         GMRPolicy(R=R)
     with pytest.raises(error, match=message):
         GMRPolicy().fit(*demos, R=R)
+
+
+def test_mixture_is_immutable_and_leaves_the_callers_arrays_alone():
+    weights, means, covariances = (
+        np.array([0.25, 0.75]),
+        np.zeros((2, 2)),
+        np.stack([np.eye(2)] * 2),
+    )
+    mixture = GaussianMixture(weights, means, covariances)
+    means[0, 0] = 1.0  # the caller's array stays writeable, and the mixture keeps its copy
+    assert mixture.means[0, 0] == 0.0
+    with pytest.raises(ValueError, match="read-only"):
+        mixture.means[0, 0] = 2.0
 
 
 def test_bad_mixture_parameters_are_rejected():

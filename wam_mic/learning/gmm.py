@@ -83,9 +83,10 @@ class GaussianMixture:
     _cache: dict = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        weights = finite_array(self.weights, "weights", ndim=1)
-        means = finite_array(self.means, "means", ndim=2)
-        covariances = finite_array(self.covariances, "covariances", ndim=3)
+        # Copies: the arrays are frozen below, and the caller's must stay writeable.
+        weights = finite_array(self.weights, "weights", ndim=1).copy()
+        means = finite_array(self.means, "means", ndim=2).copy()
+        covariances = finite_array(self.covariances, "covariances", ndim=3).copy()
         n_components, dim = means.shape
         if n_components < 1 or dim < 1:
             raise InputError(f"means: expected shape (K, D) with K, D >= 1, got {means.shape}")
@@ -282,6 +283,8 @@ class GaussianMixture:
             raise InputError(
                 f"x_in: expected {n_in} values per query (len(input_indices)), got {x.shape[1]}"
             )
+        if x.shape[0] == 0:
+            raise InputError("x_in: the batch of queries is empty")
         diff = x[:, None, :] - self.means[None][:, :, cache.input_indices]  # (M, K, D_in)
         log_prob = cache.log_const - 0.5 * _squared_mahalanobis(diff, cache.chol_in)
         log_h = log_prob - logsumexp(log_prob, axis=1, keepdims=True)
