@@ -36,6 +36,7 @@ ASSETS_ENV = "WAM_MIC_ASSETS"
 """Environment variable naming an ``assets`` directory that holds ``barrett_wam/wam.xml``."""
 
 _WAM_XML = Path("barrett_wam") / "wam.xml"
+_LOWER = np.tril_indices(N_JOINTS, -1)
 _SINGULAR_RTOL = 1e-12  # eigenvalue ratio of J M^-1 J^T below which Lambda is not computed
 
 
@@ -307,6 +308,15 @@ class WamModel:
 
     @staticmethod
     def _joint_vector(value, field: str) -> np.ndarray:
+        # The 1 kHz loop passes well-formed float vectors: check those with one cheap test and
+        # leave the message-building checks to the rare bad input.
+        if (
+            isinstance(value, np.ndarray)
+            and value.shape == (N_JOINTS,)
+            and value.dtype == np.float64
+            and np.isfinite(value).all()
+        ):
+            return value
         array = finite_array(value, field, ndim=1)
         if array.shape != (N_JOINTS,):
             raise InputError(f"{field}: expected shape ({N_JOINTS},), got {array.shape}")
@@ -314,13 +324,14 @@ class WamModel:
 
     @staticmethod
     def _symmetric(M: np.ndarray) -> np.ndarray:
-        # CRBA is only guaranteed to fill the upper triangle.
-        upper = np.triu(M)
-        return upper + np.triu(upper, 1).T
+        # CRBA is only guaranteed to fill the upper triangle; mirror it into the lower one.
+        out = M.copy()
+        out[_LOWER] = out.T[_LOWER]
+        return out
 
 
 def _frozen(array: np.ndarray) -> np.ndarray:
     """A read-only copy of ``array``: values in a frozen dataclass should not change."""
     out = np.array(array, dtype=float)
-    out.flags.writeable = False
+    out.setflags(write=False)
     return out
