@@ -176,6 +176,23 @@ def test_inertials_are_ac02_in_the_dh_frames():
             np.testing.assert_allclose(world, R @ inertia_matrix(*inertia) @ R.T, atol=1e-12)
 
 
+def test_torque_limits_are_the_motors_continuous_torque_at_the_joints():
+    # S8 max continuous motor torque [N m] through S2's transmission: single ratios for
+    # joints 1, 4, 7; the j2mt differential entries for 2 and 3; 2 x 9.48 (S7) for 5 and 6.
+    derived = [
+        1.490 * 42,
+        1.490 / 0.017699,
+        1.490 / 0.0297345,
+        1.490 * 18,
+        0.356 * 2 * 9.48,
+        0.356 * 2 * 9.48,
+        0.091 * 14.93,
+    ]
+    model, _ = load("wam.xml")
+    np.testing.assert_allclose(model.actuator_ctrlrange[:, 1], derived, atol=0.05)
+    np.testing.assert_array_equal(model.actuator_ctrlrange[:, 0], -model.actuator_ctrlrange[:, 1])
+
+
 def test_armature_is_reflected_rotor_inertia():
     model, _ = load("wam.xml")
     np.testing.assert_array_equal(model.dof_armature, ROTOR_INERTIA)

@@ -1,3 +1,7 @@
+<!--
+  The WAM on its own, for viewing: the base mounting face is the origin, and the floor is 0.75 m
+  below it (labs mount the WAM at 0.6 to 0.9 m; the mount itself is not modelled).
+-->
 <mujoco model="wam scene">
   <include file="wam.xml"/>
 
@@ -9,7 +13,8 @@
   </visual>
 
   <asset>
-    <texture type="skybox" builtin="gradient" rgb1="0.3 0.5 0.7" rgb2="0 0 0" width="512" height="3072"/>
+    <texture type="skybox" builtin="gradient" rgb1="0.3 0.5 0.7" rgb2="0 0 0" width="512"
+      height="3072"/>
     <texture type="2d" name="groundplane" builtin="checker" mark="edge" rgb1="0.2 0.3 0.4"
       rgb2="0.1 0.2 0.3" markrgb="0.8 0.8 0.8" width="300" height="300"/>
     <material name="groundplane" texture="groundplane" texuniform="true" texrepeat="5 5"
