@@ -163,7 +163,7 @@ def test_log_density_and_responsibilities_match_scipy():
 # ---------------------------------------------------------------------------- EM
 
 TRUE_WEIGHTS = np.array([0.5, 0.3, 0.2])
-TRUE_MEANS = np.array([[0.0, 0.0, 0.0], [6.0, 0.0, 2.0], [0.0, 6.0, -3.0]])
+TRUE_MEANS = np.array([[0.0, 0.0, 0.0], [12.0, 0.0, 4.0], [0.0, 12.0, -6.0]])
 TRUE_COVARIANCES = np.array(
     [
         [[1.0, 0.5, 0.0], [0.5, 1.0, 0.2], [0.0, 0.2, 0.5]],
@@ -175,11 +175,12 @@ TRUE_COVARIANCES = np.array(
 
 @pytest.mark.parametrize("init", list(GMMInit))
 def test_em_recovers_a_well_separated_mixture(init):
-    """With the means >= 6 standard deviations apart, a sample is misassigned with
-    probability < 1e-6, so EM's estimates are the per-component sample estimates, whose
-    standard errors are sqrt(w (1 - w) / N) for a weight, sqrt(Sigma_ii / N_k) for a mean
-    and sqrt((Sigma_ii Sigma_jj + Sigma_ij^2) / N_k) for a covariance entry (Gaussian data).
-    Five standard errors bound each of the 3 + 9 + 18 entries with a false alarm < 2e-5."""
+    """Along the line between any two means, they are >= 7 (sigma_a + sigma_b) apart, so a
+    sample falls on the wrong side of the boundary with probability ~Phi(-7) ~ 1e-12 and EM's
+    estimates are the per-component sample estimates. Their standard errors are
+    sqrt(w (1 - w) / N) for a weight, sqrt(Sigma_ii / N_k) for a mean and
+    sqrt((Sigma_ii Sigma_jj + Sigma_ij^2) / N_k) for a covariance entry (Gaussian data); five
+    of them bound each of the 3 + 9 + 18 distinct entries, a false alarm < 30 * 6e-7."""
     rng = np.random.default_rng(11)
     n_samples = 4000
     labels = rng.choice(3, size=n_samples, p=TRUE_WEIGHTS)

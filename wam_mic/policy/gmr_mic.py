@@ -128,6 +128,7 @@ class GMRPolicy:
         if R_fit is None:
             mean_energy = np.mean(xd**2, axis=0) + self.parameters.lambda_E
             R_fit = np.diag(self.parameters.lambda_R / mean_energy)
+            R_fit.setflags(write=False)
         data = np.hstack([np.concatenate(inputs_list), np.concatenate(positions_list), xd])
         p = self.parameters
         self._gmm = GaussianMixture.fit(
@@ -174,7 +175,7 @@ class GMRPolicy:
             )
         try:
             return gmm.condition(self.input_indices, query)
-        except InputError as exc:  # only the far-query overflow is left: name our field
+        except InputError as exc:  # an empty batch or the far-query overflow: name our field
             raise InputError(f"query: {str(exc).removeprefix('x_in: ')}") from None
 
     def penalties(self, query) -> tuple[np.ndarray, np.ndarray]:
