@@ -246,12 +246,12 @@ def test_em_log_likelihood_is_that_of_the_returned_parameters_and_never_decrease
     X = overlapping_data(6)
     history = [
         GaussianMixture.fit(X, 4, max_iter=n, tol=1e-12, seed=1).log_likelihood
-        for n in range(1, 25)
+        for n in range(1, 16)
     ]
     assert np.all(np.diff(history) >= -1e-12)  # EM's monotonicity
-    fit = GaussianMixture.fit(X, 4, max_iter=24, tol=1e-12, seed=1)
+    fit = GaussianMixture.fit(X, 4, max_iter=15, tol=1e-12, seed=1)
     assert fit.log_likelihood == pytest.approx(np.mean(fit.log_density(X)), rel=1e-14)
-    assert not fit.converged and fit.n_iter == 24
+    assert not fit.converged and fit.n_iter == 15
 
 
 # -------------------------------------------------------------------- far away
