@@ -207,7 +207,8 @@ class WamModel:
     def state(self, q, qd) -> RobotState:
         """Everything a torque controller needs at ``(q, qd)``, from one pass of each algorithm.
 
-        Runs forward kinematics, the joint Jacobians, CRBA and RNEA once; about 10 us.
+        Runs forward kinematics, the joint Jacobians, CRBA and RNEA once each: about 0.1 ms a
+        call on a small machine, most of it Python overhead around Pinocchio.
         """
         q = self._joint_vector(q, "q")
         qd = self._joint_vector(qd, "qd")
