@@ -14,6 +14,7 @@ import numpy as np
 from wam_mic.demos.format import Demonstration, load_demonstration
 from wam_mic.experiments import metrics
 from wam_mic.experiments.scenario import Scenario
+from wam_mic.policy.gmr_mic import GMRParameters, GMRPolicy
 from wam_mic.policy.uncertainty_aware import UncertaintyAwareParameters, UncertaintyAwarePolicy
 from wam_mic.sim.log import TickLog
 from wam_mic.sim.playback import ForcePulse, HandPlayback
@@ -71,11 +72,32 @@ def gp_policy(scenario: Scenario, demos) -> UncertaintyAwarePolicy:
     )
 
 
+def gmm_policy(scenario: Scenario, demos, gp: UncertaintyAwarePolicy | None = None) -> GMRPolicy:
+    """The GMM/GMR baseline, fitted on all the scenario's demonstrations.
+
+    Its constant ``R`` is the mean of the proposed policy's ``R_t = lambda_R E_t^-1`` over the
+    GP's demonstration(s), so both policies are compared at the same effort near the data.
+    """
+    gp = gp or gp_policy(scenario, demos)
+    used = demos[: scenario.demonstrations.gp_uses]
+    _, R_t = gp.penalties(np.vstack([d.hand for d in used]))
+    p = scenario.policy
+    baseline = GMRPolicy(GMRParameters(lambda_R=p.lambda_R, lambda_E=p.lambda_E))
+    return baseline.fit(
+        [d.hand for d in demos],
+        [d.x for d in demos],
+        [d.xd for d in demos],
+        n_components=p.n_components,
+        seed=scenario.seed,
+        R=R_t.mean(axis=0),
+    )
+
+
 def build_policy(scenario: Scenario, demos):
     """The policy the scenario selects, fitted on its demonstrations."""
     if scenario.policy.kind == "gp":
         return gp_policy(scenario, demos)
-    raise NotImplementedError("policy.kind = 'gmm' is wired in by the baseline's issue")
+    return gmm_policy(scenario, demos)
 
 
 def _hand(scenario: Scenario, reference: Demonstration, points: np.ndarray) -> HandPlayback:
@@ -115,9 +137,12 @@ def run(
 
 def _summary(scenario, seed, log, reference, demos, policy, points, pulses, wall_time) -> dict:
     simulated = float(log.time[-1] - log.time[0])
-    probes = {
-        scenario.policy.kind: metrics.probe_gains(policy, points, scenario.uncertainty.distances)
-    }
+    distances = scenario.uncertainty.distances
+    probes = {scenario.policy.kind: metrics.probe_gains(policy, points, distances)}
+    if scenario.uncertainty.compare_baseline:
+        other = "gmm" if scenario.policy.kind == "gp" else "gp"
+        fitted = gmm_policy(scenario, demos) if other == "gmm" else gp_policy(scenario, demos)
+        probes[other] = metrics.probe_gains(fitted, points, distances)
     summary = {
         "scenario": scenario.name,
         "description": scenario.description,
