@@ -119,10 +119,12 @@ class SceneConfig:
     bag_damping: float = 0.02
     """Damping [N s/m, N m s/rad] of the bag's free joint, so its swing about the handle axis
     dies out instead of ringing for the whole run."""
-    coupling_solref: tuple[float, float] = (0.01, 1.0)
+    coupling_solref: tuple[float, float] = (0.005, 1.0)
     """``solref`` (time constant [s], damping ratio) of the two handle constraints: critically
-    damped, 10 steps at 1 kHz (MuJoCo asks for at least 2 steps), so a handle drifts well under
-    a millimetre from its grip under the bag's weight."""
+    damped, 5 steps at 1 kHz (MuJoCo's soft constraints need at least 2). Under the bag's weight
+    a handle sits well under a millimetre from its grip; behind a moving hand (a mocap body,
+    whose velocity the constraint cannot see) it trails by about 2 tc v, 3 mm at the carry's
+    peak speed of 0.3 m/s."""
     coupling_solimp: tuple[float, float, float] = (0.95, 0.99, 0.001)
     """``solimp`` (d0, dwidth, width [m]) of the handle constraints: impedance 0.95 at zero
     violation, rising to 0.99 within 1 mm, stiffer than MuJoCo's default (0.9, 0.95)."""
@@ -407,9 +409,14 @@ def build_scene(config: SceneConfig | None = None) -> Scene:
 
     pedestal = root.worldbody.add("body", name="pedestal")
     pedestal.add(
-        "geom", name="pedestal", type="cylinder", size=[0.12, 0.5 * config.mount_height],
-        pos=[0.0, 0.0, 0.5 * config.mount_height], rgba=[0.25, 0.25, 0.28, 1.0],
-        contype=_FURNITURE_BITS, conaffinity=_FURNITURE_BITS,
+        "geom",
+        name="pedestal",
+        type="cylinder",
+        size=[0.12, 0.5 * config.mount_height],
+        pos=[0.0, 0.0, 0.5 * config.mount_height],
+        rgba=[0.25, 0.25, 0.28, 1.0],
+        contype=_FURNITURE_BITS,
+        conaffinity=_FURNITURE_BITS,
     )
     mount = pedestal.add("site", name="mount", pos=[0.0, 0.0, config.mount_height], group=4)
     mount.attach(wam)
@@ -421,14 +428,20 @@ def build_scene(config: SceneConfig | None = None) -> Scene:
     rig_spec = _add_human(root, human_dir) if config.human else None
 
     root.equality.add(
-        "connect", name="robot_grip", site1=wam.find("site", "ee_site"),
+        "connect",
+        name="robot_grip",
+        site1=wam.find("site", "ee_site"),
         site2=root.find("site", "robot_handle"),
-        solref=list(config.coupling_solref), solimp=list(config.coupling_solimp),
+        solref=list(config.coupling_solref),
+        solimp=list(config.coupling_solimp),
     )
     root.equality.add(
-        "connect", name="human_grip", site1=hand.find("site", "hand_grip"),
+        "connect",
+        name="human_grip",
+        site1=hand.find("site", "hand_grip"),
         site2=root.find("site", "human_handle"),
-        solref=list(config.coupling_solref), solimp=list(config.coupling_solimp),
+        solref=list(config.coupling_solref),
+        solimp=list(config.coupling_solimp),
     )
     _add_cameras(root, config, wam)
     root.keyframe.add("key", name="home")
@@ -468,24 +481,50 @@ def _add_environment(root: mjcf.RootElement, config: SceneConfig) -> None:
     root.statistic.center = [0.6, 0.2, 0.8]
     root.statistic.extent = 2.0
     root.asset.add(
-        "texture", name="sky", type="skybox", builtin="gradient", rgb1=[0.55, 0.65, 0.75],
-        rgb2=[0.1, 0.1, 0.12], width=256, height=1536,
+        "texture",
+        name="sky",
+        type="skybox",
+        builtin="gradient",
+        rgb1=[0.55, 0.65, 0.75],
+        rgb2=[0.1, 0.1, 0.12],
+        width=256,
+        height=1536,
     )
     root.asset.add(
-        "texture", name="floor", type="2d", builtin="checker", rgb1=[0.32, 0.34, 0.36],
-        rgb2=[0.26, 0.28, 0.30], width=256, height=256,
+        "texture",
+        name="floor",
+        type="2d",
+        builtin="checker",
+        rgb1=[0.32, 0.34, 0.36],
+        rgb2=[0.26, 0.28, 0.30],
+        width=256,
+        height=256,
     )
     root.asset.add("material", name="floor", texture="floor", texrepeat=[8, 8], texuniform=True)
     root.worldbody.add(
-        "geom", name="floor", type="plane", size=[4.0, 4.0, 0.05], material="floor",
-        contype=_FURNITURE_BITS, conaffinity=_FURNITURE_BITS,
+        "geom",
+        name="floor",
+        type="plane",
+        size=[4.0, 4.0, 0.05],
+        material="floor",
+        contype=_FURNITURE_BITS,
+        conaffinity=_FURNITURE_BITS,
     )
     root.worldbody.add(
-        "light", name="sun", pos=[0.5, -0.5, 3.0], dir=[0.0, 0.2, -1.0], directional=True,
-        diffuse=[0.6, 0.6, 0.6], castshadow=True,
+        "light",
+        name="sun",
+        pos=[0.5, -0.5, 3.0],
+        dir=[0.0, 0.2, -1.0],
+        directional=True,
+        diffuse=[0.6, 0.6, 0.6],
+        castshadow=True,
     )
     root.worldbody.add(
-        "light", name="fill", pos=[2.5, 1.5, 2.5], dir=[-0.7, -0.4, -0.6], diffuse=[0.3, 0.3, 0.3],
+        "light",
+        name="fill",
+        pos=[2.5, 1.5, 2.5],
+        dir=[-0.7, -0.4, -0.6],
+        diffuse=[0.3, 0.3, 0.3],
         castshadow=False,
     )
 
@@ -503,18 +542,27 @@ def _add_table(root: mjcf.RootElement, config: SceneConfig) -> None:
     table = root.worldbody.add("body", name="table", pos=[centre[0], centre[1], 0.0])
     wood = root.asset.add("material", name="wood", rgba=[0.55, 0.4, 0.25, 1.0])
     table.add(
-        "geom", name=TABLE_TOP, type="box", size=[0.5 * length, 0.5 * width, 0.5 * thickness],
-        pos=[0.0, 0.0, top - 0.5 * thickness], material=wood,
-        contype=_FURNITURE_BITS, conaffinity=_FURNITURE_BITS,
+        "geom",
+        name=TABLE_TOP,
+        type="box",
+        size=[0.5 * length, 0.5 * width, 0.5 * thickness],
+        pos=[0.0, 0.0, top - 0.5 * thickness],
+        material=wood,
+        contype=_FURNITURE_BITS,
+        conaffinity=_FURNITURE_BITS,
     )
     leg = 0.5 * (top - thickness)
     for sx in (-1, 1):
         for sy in (-1, 1):
             table.add(
-                "geom", name=f"table_leg_{'n' if sx < 0 else 'f'}{'r' if sy < 0 else 'l'}",
-                type="box", size=[0.025, 0.025, leg], material=wood,
+                "geom",
+                name=f"table_leg_{'n' if sx < 0 else 'f'}{'r' if sy < 0 else 'l'}",
+                type="box",
+                size=[0.025, 0.025, leg],
+                material=wood,
                 pos=[sx * (0.5 * length - 0.04), sy * (0.5 * width - 0.04), leg],
-                contype=_FURNITURE_BITS, conaffinity=_FURNITURE_BITS,
+                contype=_FURNITURE_BITS,
+                conaffinity=_FURNITURE_BITS,
             )
 
 
@@ -532,7 +580,9 @@ def _add_bag(root: mjcf.RootElement, config: SceneConfig) -> None:
     bag.add("joint", name="bag", type="free", damping=config.bag_damping)
     m = config.bag_mass
     bag.add(
-        "inertial", pos=[0.0, 0.0, z_box], mass=m,
+        "inertial",
+        pos=[0.0, 0.0, z_box],
+        mass=m,
         diaginertia=[
             m * (width**2 + height**2) / 12.0,
             m * (length**2 + height**2) / 12.0,
@@ -542,9 +592,15 @@ def _add_bag(root: mjcf.RootElement, config: SceneConfig) -> None:
     canvas = root.asset.add("material", name="canvas", rgba=[0.75, 0.35, 0.15, 1.0])
     strap = root.asset.add("material", name="strap", rgba=[0.2, 0.15, 0.1, 1.0])
     bag.add(
-        "geom", name="bag_box", type="box", size=[0.5 * length, 0.5 * width, 0.5 * height],
-        pos=[0.0, 0.0, z_box], material=canvas, mass=0.0,
-        contype=_BAG_BITS, conaffinity=_BAG_BITS,
+        "geom",
+        name="bag_box",
+        type="box",
+        size=[0.5 * length, 0.5 * width, 0.5 * height],
+        pos=[0.0, 0.0, z_box],
+        material=canvas,
+        mass=0.0,
+        contype=_BAG_BITS,
+        conaffinity=_BAG_BITS,
     )
     box_top = -config.handle_drop
     for side, site in ((-1, "robot_handle"), (1, "human_handle")):
@@ -552,8 +608,13 @@ def _add_bag(root: mjcf.RootElement, config: SceneConfig) -> None:
         bag.add("site", name=site, pos=grip, size=[0.012], rgba=[1.0, 0.8, 0.0, 1.0], group=4)
         for sy in (-1, 1):
             bag.add(
-                "geom", type="capsule", size=[0.006], material=strap, mass=0.0,
-                contype=0, conaffinity=0,
+                "geom",
+                type="capsule",
+                size=[0.006],
+                material=strap,
+                mass=0.0,
+                contype=0,
+                conaffinity=0,
                 fromto=[*grip, side * (0.5 * length - 0.02), sy * 0.3 * width, box_top],
             )
 
@@ -595,14 +656,34 @@ _MEDIAL = 0.06
 _MAX_LEAN = 1.0
 """Largest forward lean [rad] of the upper body."""
 
-_LEGS = ("middle_pelvis", "left_upperleg", "left_lowerleg", "left_foot",
-         "right_upperleg", "right_lowerleg", "right_foot")
-_TORSO = ("middle_abdomen", "middle_thorax", "middle_head",
-          "left_upperarm", "left_lowerarm", "left_hand")
-_MATERIALS = {"middle_pelvis": "trousers", "left_upperleg": "trousers",
-              "left_lowerleg": "trousers", "right_upperleg": "trousers",
-              "right_lowerleg": "trousers", "left_foot": "shoe", "right_foot": "shoe",
-              "middle_head": "skin", "left_hand": "skin"}
+_LEGS = (
+    "middle_pelvis",
+    "left_upperleg",
+    "left_lowerleg",
+    "left_foot",
+    "right_upperleg",
+    "right_lowerleg",
+    "right_foot",
+)
+_TORSO = (
+    "middle_abdomen",
+    "middle_thorax",
+    "middle_head",
+    "left_upperarm",
+    "left_lowerarm",
+    "left_hand",
+)
+_MATERIALS = {
+    "middle_pelvis": "trousers",
+    "left_upperleg": "trousers",
+    "left_lowerleg": "trousers",
+    "right_upperleg": "trousers",
+    "right_lowerleg": "trousers",
+    "left_foot": "shoe",
+    "right_foot": "shoe",
+    "middle_head": "skin",
+    "left_hand": "skin",
+}
 
 
 @dataclass(frozen=True)
@@ -646,12 +727,14 @@ def _read_urdf(path: Path) -> dict[str, _Link]:
                 continue
             origin = visual.find("origin")
             attrs = origin.attrib if origin is not None else {}
-            visuals.append(_Visual(
-                mesh=Path(mesh.get("filename")).name,
-                scale=_floats(mesh.get("scale"), "1 1 1"),
-                xyz=_floats(attrs.get("xyz")),
-                rpy=_floats(attrs.get("rpy")),
-            ))
+            visuals.append(
+                _Visual(
+                    mesh=Path(mesh.get("filename")).name,
+                    scale=_floats(mesh.get("scale"), "1 1 1"),
+                    xyz=_floats(attrs.get("xyz")),
+                    rpy=_floats(attrs.get("rpy")),
+                )
+            )
         parent, xyz = parents.get(link.get("name"), (None, np.zeros(3)))
         links[link.get("name")] = _Link(parent, xyz, tuple(visuals))
     return links
@@ -687,12 +770,22 @@ def _add_meshes(
         mesh = root.asset.find("mesh", name)
         if mesh is None:
             mesh = root.asset.add(
-                "mesh", name=name, file=str(human_dir / "meshes" / visual.mesh),
+                "mesh",
+                name=name,
+                file=str(human_dir / "meshes" / visual.mesh),
                 scale=list(visual.scale),
             )
         body.add(
-            "geom", type="mesh", mesh=mesh, material=material, contype=0, conaffinity=0,
-            group=1, mass=0.0, pos=np.add(visual.xyz, offset), euler=list(visual.rpy),
+            "geom",
+            type="mesh",
+            mesh=mesh,
+            material=material,
+            contype=0,
+            conaffinity=0,
+            group=1,
+            mass=0.0,
+            pos=np.add(visual.xyz, offset),
+            euler=list(visual.rpy),
         )
 
 
@@ -710,8 +803,11 @@ class _RigSpec:
 def _add_human(root: mjcf.RootElement, human_dir: Path) -> _RigSpec:
     """The posed human body, as four visual-only mocap bodies; returns its geometry."""
     links = _read_urdf(human_dir / "robots" / "human.urdf")
-    for name, rgba in (("clothes", [0.25, 0.35, 0.55, 1.0]), ("trousers", [0.2, 0.2, 0.24, 1.0]),
-                       ("shoe", [0.1, 0.08, 0.07, 1.0])):
+    for name, rgba in (
+        ("clothes", [0.25, 0.35, 0.55, 1.0]),
+        ("trousers", [0.2, 0.2, 0.24, 1.0]),
+        ("shoe", [0.1, 0.08, 0.07, 1.0]),
+    ):
         root.asset.add("material", name=name, rgba=rgba)
 
     # Stand the soles on the floor: the lowest vertex of a foot, in the pelvis frame.
@@ -719,13 +815,24 @@ def _add_human(root: mjcf.RootElement, human_dir: Path) -> _RigSpec:
     sole = (_read_stl_vertices(human_dir / "meshes" / foot.mesh)[:, 1] * foot.scale[1]).min()
     pelvis_height = -float(_zero_pose(links, "right_foot")[1] + foot.xyz[1] + sole)
 
-    placement = {"human_legs": _LEGS, "human_torso": _TORSO,
-                 "human_upperarm": ("right_upperarm",), "human_forearm": ("right_lowerarm",)}
-    frame_link = {"human_legs": "middle_pelvis", "human_torso": "middle_pelvis",
-                  "human_upperarm": "right_upperarm", "human_forearm": "right_lowerarm"}
+    placement = {
+        "human_legs": _LEGS,
+        "human_torso": _TORSO,
+        "human_upperarm": ("right_upperarm",),
+        "human_forearm": ("right_lowerarm",),
+    }
+    frame_link = {
+        "human_legs": "middle_pelvis",
+        "human_torso": "middle_pelvis",
+        "human_upperarm": "right_upperarm",
+        "human_forearm": "right_lowerarm",
+    }
     for body_name, members in placement.items():
         body = root.worldbody.add(
-            "body", name=body_name, mocap=True, pos=[1.3, 0.0, pelvis_height],
+            "body",
+            name=body_name,
+            mocap=True,
+            pos=[1.3, 0.0, pelvis_height],
             quat=_quat(_R_WORLD_HUMAN),
         )
         frame = _zero_pose(links, frame_link[body_name])
@@ -834,12 +941,20 @@ def _add_cameras(root: mjcf.RootElement, config: SceneConfig, wam: mjcf.RootElem
     centre = np.array([0.6, 0.2, config.task_frame_height - 0.35])
     side_eye = np.add(centre, [0.05, -2.7, 0.75])
     front_eye = np.add(centre, [1.9, 1.6, 0.9])
-    root.worldbody.add("camera", name="side", pos=side_eye, xyaxes=_look_at(side_eye, centre),
-                       fovy=50)
-    root.worldbody.add("camera", name="front", pos=front_eye,
-                       xyaxes=_look_at(front_eye, centre), fovy=50)
-    root.worldbody.add("camera", name="ee", mode="targetbody", target=wam.find("body", "link7"),
-                       pos=np.add(centre, [0.2, -1.2, 0.5]), fovy=40)
+    root.worldbody.add(
+        "camera", name="side", pos=side_eye, xyaxes=_look_at(side_eye, centre), fovy=50
+    )
+    root.worldbody.add(
+        "camera", name="front", pos=front_eye, xyaxes=_look_at(front_eye, centre), fovy=50
+    )
+    root.worldbody.add(
+        "camera",
+        name="ee",
+        mode="targetbody",
+        target=wam.find("body", "link7"),
+        pos=np.add(centre, [0.2, -1.2, 0.5]),
+        fovy=40,
+    )
 
 
 def _resolve(
