@@ -273,3 +273,53 @@ class TestAssetLookup:
         broken.write_text(text)
         with pytest.raises(InputError, match="no joint 'joint7' with a motor"):
             read_mjcf_limits(broken)
+
+
+def test_jdot_qd_equals_mujoco_site_acceleration(wam, configs):
+    """``Jdot qd`` is the flange acceleration at qdd = 0: MuJoCo's site acceleration with
+    ``qacc = 0`` (``mj_rnePostConstraint`` fills ``cacc``), expressed at the site."""
+    model = mujoco.MjModel.from_xml_path(str(wam_xml_path()))
+    model.opt.gravity[:] = 0.0  # MuJoCo's cacc starts from -gravity at the world body
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(5)
+    site = model.site("ee_site").id
+    body = model.site_bodyid[site]
+    worst = 0.0
+    for q in configs[:20]:
+        qd = rng.normal(size=7)
+        data.qpos[:], data.qvel[:], data.qacc[:] = q, qd, 0.0
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        mujoco.mj_comVel(model, data)
+        mujoco.mj_rnePostConstraint(model, data)
+        # cacc is the spatial acceleration [angular; linear] at the subtree COM of the root;
+        # shift it to the site and add the centripetal term w x v for the classical one.
+        acc = data.cacc[body]
+        omega, v = data.cvel[body][:3], data.cvel[body][3:]
+        offset = data.site_xpos[site] - data.subtree_com[model.body_rootid[body]]
+        linear = acc[3:] + np.cross(acc[:3], offset)
+        v_site = v + np.cross(omega, offset)
+        classical = linear + np.cross(omega, v_site)
+        ours = wam.state(q, qd).Jdot_qd
+        worst = max(worst, max_error(ours[:3], classical), max_error(ours[3:], acc[:3]))
+    assert worst < 1e-9
+
+
+def test_inverse_kinematics_reaches_the_target_within_limits(wam, mj):
+    model, data = mj
+    R_home = wam.ee_rotation(wam.q_home)
+    rng = np.random.default_rng(8)
+    for _ in range(10):
+        target = wam.ee_position(wam.q_home) + rng.uniform([-0.1, -0.3, -0.1], [0.1, 0.3, 0.15])
+        q = wam.inverse_kinematics(target, R_home)
+        assert np.all(q >= wam.q_min) and np.all(q <= wam.q_max)
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        site = model.site("ee_site").id
+        shoulder = model.site("shoulder_site").id
+        np.testing.assert_allclose(
+            data.site_xpos[site] - data.site_xpos[shoulder], target, atol=1e-9
+        )
+        np.testing.assert_allclose(data.site_xmat[site].reshape(3, 3), R_home, atol=1e-9)
+    with pytest.raises(InputError, match="x_target: no joint solution"):
+        wam.inverse_kinematics(np.array([2.0, 0.0, 0.0]), R_home)

@@ -131,6 +131,9 @@ class RobotState:
     """Gravity torques, shape (7,), [N m]."""
     h: np.ndarray
     """Nonlinear effects ``C(q, qd) qd + g(q)``, shape (7,), [N m]."""
+    Jdot_qd: np.ndarray
+    """``Jdot qd``: the flange's classical acceleration at ``qdd = 0``, shape (6,), linear
+    [m/s^2] then angular [rad/s^2], shoulder axes."""
 
 
 def task_inertia(J: np.ndarray, M: np.ndarray) -> np.ndarray:
@@ -213,12 +216,14 @@ class WamModel:
         q = self._joint_vector(q, "q")
         qd = self._joint_vector(qd, "qd")
         model, data = self._model, self._data
-        pin.forwardKinematics(model, data, q, qd)
+        pin.forwardKinematics(model, data, q, qd, self._zero)
         pin.computeJointJacobians(model, data)
         placement = pin.updateFramePlacement(model, data, self._ee)
         J = pin.getFrameJacobian(model, data, self._ee, pin.LOCAL_WORLD_ALIGNED)
         M = self._symmetric(pin.crba(model, data, q))
         h = pin.rnea(model, data, q, qd, self._zero)
+        # rnea overwrote the kinematics' accelerations with those at qdd = 0 too.
+        Jdot_qd = pin.getFrameClassicalAcceleration(model, data, self._ee, pin.LOCAL_WORLD_ALIGNED)
         g = pin.computeGeneralizedGravity(model, data, q)
         return RobotState(
             x=_frozen(placement.translation - self.shoulder_offset),
@@ -228,6 +233,7 @@ class WamModel:
             M=_frozen(M),
             g=_frozen(g),
             h=_frozen(h),
+            Jdot_qd=_frozen(Jdot_qd.vector),
         )
 
     def ee_position(self, q) -> np.ndarray:
@@ -296,6 +302,46 @@ class WamModel:
                 joints 1 and 3, and of 5 and 7, line up.
         """
         return task_inertia(self.jacobian(q), self.mass_matrix(q))
+
+    def inverse_kinematics(
+        self, x_target, R_target, *, q_init=None, tol: float = 1e-10, max_iter: int = 200
+    ) -> np.ndarray:
+        """Joint positions that put the flange at ``x_target`` with orientation ``R_target``.
+
+        Damped least squares on the 6-D pose error (position, and the rotation vector of
+        ``R_target R^T``), from ``q_init`` (default ``q_home``), clipped to the joint limits
+        at every step; the redundant degree of freedom stays near ``q_init``.
+
+        Args:
+            x_target: flange position in the shoulder frame, shape (3,), [m].
+            R_target: flange orientation, shape (3, 3).
+
+        Raises:
+            InputError: no solution within ``tol`` (pose error norm, [m] and [rad]) in
+                ``max_iter`` iterations: the pose is out of reach or beyond the joint limits.
+        """
+        x_target = finite_array(x_target, "x_target", ndim=1)
+        R_target = finite_array(R_target, "R_target", ndim=2)
+        q = self.q_home.copy() if q_init is None else self._joint_vector(q_init, "q_init").copy()
+        target = pin.SE3(R_target, x_target + self.shoulder_offset)
+        damping = 1e-6
+        for _ in range(max_iter):
+            placement = self._placement(q)
+            error = np.concatenate(
+                [
+                    target.translation - placement.translation,
+                    pin.log3(target.rotation @ placement.rotation.T),
+                ]
+            )
+            if np.linalg.norm(error) < tol:
+                return q
+            J = self.jacobian(q)
+            step = J.T @ np.linalg.solve(J @ J.T + damping * np.eye(6), error)
+            q = np.clip(q + step, self.q_min, self.q_max)
+        raise InputError(
+            f"x_target: no joint solution within the limits reaches {x_target} "
+            f"(pose error {np.linalg.norm(error):.2e} after {max_iter} iterations)"
+        )
 
     def joint_limit_margin(self, q) -> np.ndarray:
         """Distance of each joint to its nearer limit, shape (7,), [rad]; negative outside."""
