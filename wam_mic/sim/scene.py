@@ -307,16 +307,17 @@ class Scene:
         self.set_hand(data, p_world_hand - self.task_frame_origin)
         mujoco.mj_forward(self.model, data)
 
-    def set_hand(self, data: mujoco.MjData, p_task: np.ndarray) -> None:
+    def set_hand(self, data: mujoco.MjData, p_task: np.ndarray, *, pose_human: bool = True) -> None:
         """Move the human's hand (the bag's human handle) to ``p_task``, shape (3,) [m].
 
-        Writes the hand's mocap position, and, with the human body in the scene, poses it
-        around the hand (visual only). Meant for every tick: no checks, no allocation beyond
-        a few small arrays.
+        Writes the hand's mocap position and, with ``pose_human`` and the human body in the
+        scene, poses that body around the hand (visual only). Meant for every tick: no checks.
+        The hand alone costs ~2 us; posing the body ~25 us, about one ``mj_step``, so a loop
+        that only renders now and then may pass ``pose_human`` only on the ticks it renders.
         """
         p_world = self.task_frame_origin + p_task
         data.mocap_pos[self.hand_mocap_id] = p_world
-        if self._human is not None:
+        if pose_human and self._human is not None:
             self._human.pose(data, p_world)
 
     def hand_position(self, data: mujoco.MjData) -> np.ndarray:
@@ -365,10 +366,18 @@ class Scene:
         Uses the kinematics of the last step, whose lever arm differs from the current one by
         the motion of one step.
         """
-        lever = data.site_xpos[self.ee_site_id] - data.xipos[self.ee_body_id]
-        wrench = data.xfrc_applied[self.ee_body_id]
-        wrench[:3] = f_task
-        wrench[3:] = np.cross(lever, f_task)
+        site, com = data.site_xpos[self.ee_site_id], data.xipos[self.ee_body_id]
+        lx, ly, lz = site[0] - com[0], site[1] - com[1], site[2] - com[2]
+        fx, fy, fz = f_task[0], f_task[1], f_task[2]
+        # The cross product written out: np.cross costs ten times the rest of this method.
+        data.xfrc_applied[self.ee_body_id] = (
+            fx,
+            fy,
+            fz,
+            ly * fz - lz * fy,
+            lz * fx - lx * fz,
+            lx * fy - ly * fx,
+        )
 
     def warnings(self, data: mujoco.MjData) -> dict[str, int]:
         """MuJoCo's warnings raised so far in ``data``: name -> count, only those raised."""
@@ -848,7 +857,11 @@ def _add_human(root: mjcf.RootElement, human_dir: Path) -> _RigSpec:
 
 
 class _HumanRig:
-    """Poses the human's visual mocap bodies around a hand position, every tick."""
+    """Poses the human's visual mocap bodies around a hand position, every tick.
+
+    Written on Python floats rather than small NumPy arrays: it runs at 1 kHz, and on 3-vectors
+    NumPy's call overhead would cost more than the physics step.
+    """
 
     def __init__(self, spec: _RigSpec, mocap: dict[str, int], hand_mocap: int, standoff: float):
         self._legs, self._torso = mocap["human_legs"], mocap["human_torso"]
@@ -858,67 +871,122 @@ class _HumanRig:
         self._pelvis_height = spec.pelvis_height
         self._l1, self._l2 = spec.upper_arm, spec.forearm
         # The right shoulder relative to the lumbar joint, upright, in world axes.
-        self._shoulder = _R_WORLD_HUMAN @ spec.shoulder
+        self._shoulder = tuple(float(v) for v in _R_WORLD_HUMAN @ spec.shoulder)
         self._lateral = self._shoulder[1] - _MEDIAL
         self._reach = 0.98 * (self._l1 + self._l2)
-        self._quat = np.zeros(4)
+        self._upright = tuple(float(v) for v in _quat(_R_WORLD_HUMAN))
 
-    def _shoulder_at(self, pivot: np.ndarray, lean: float) -> np.ndarray:
+    def _shoulder_at(self, pivot, lean: float) -> tuple[float, float, float]:
         # Leaning forward turns the upper body about +x2 so that up (+z) tips towards -x1.
         c, s = math.cos(lean), math.sin(lean)
         x, y, z = self._shoulder
-        return pivot + np.array([c * x - s * z, y, s * x + c * z])
+        return (pivot[0] + c * x - s * z, pivot[1] + y, pivot[2] + s * x + c * z)
 
     def pose(self, data: mujoco.MjData, p_hand: np.ndarray) -> None:
         """Pose the body for the hand at ``p_hand``, shape (3,) [m], world frame."""
-        pivot = np.array(
-            [p_hand[0] + self._standoff, p_hand[1] - self._lateral, self._pelvis_height]
-        )
+        hand = p_hand.tolist()
+        pivot = (hand[0] + self._standoff, hand[1] - self._lateral, self._pelvis_height)
         data.mocap_pos[self._legs] = pivot
         data.mocap_pos[self._torso] = pivot
 
-        # Lean no more than needed: bisect for the lean that brings the hand within reach.
+        # Lean no more than needed: the smallest lean that brings the hand within reach. With
+        # q = pivot - hand, |shoulder(lean) - hand|^2 = K + A cos(lean) + B sin(lean).
+        x, y, z = self._shoulder
+        qx, qy, qz = pivot[0] - hand[0], pivot[1] - hand[1], pivot[2] - hand[2]
+        k = qx * qx + qy * qy + qz * qz + x * x + y * y + z * z + 2.0 * qy * y
+        a, b = 2.0 * (qx * x + qz * z), 2.0 * (qz * x - qx * z)
+        slack = self._reach * self._reach - k
         lean = 0.0
-        if np.linalg.norm(self._shoulder_at(pivot, 0.0) - p_hand) > self._reach:
-            low, high = 0.0, _MAX_LEAN
-            for _ in range(12):
-                lean = 0.5 * (low + high)
-                if np.linalg.norm(self._shoulder_at(pivot, lean) - p_hand) > self._reach:
-                    low = lean
-                else:
-                    high = lean
-            lean = high
-        c, s = math.cos(lean), math.sin(lean)
-        tilt = np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])
-        torso = tilt @ _R_WORLD_HUMAN
-        mujoco.mju_mat2Quat(self._quat, torso.ravel())
-        data.mocap_quat[self._torso] = self._quat
+        if a > slack:  # out of reach upright
+            amplitude = math.hypot(a, b)
+            if slack <= -amplitude:
+                lean = _MAX_LEAN
+            else:
+                lean = min(math.atan2(b, a) + math.acos(slack / amplitude), _MAX_LEAN)
+        tilt = (math.cos(0.5 * lean), 0.0, -math.sin(0.5 * lean), 0.0)
+        data.mocap_quat[self._torso] = _quat_mul(tilt, self._upright)
+        forward = (-math.cos(lean), 0.0, -math.sin(lean))  # the torso's anterior axis
 
         # Two-link IK, shoulder -> hand; out of reach, the arm points at the hand, straight.
         shoulder = self._shoulder_at(pivot, lean)
-        to_hand = p_hand - shoulder
-        distance = float(np.linalg.norm(to_hand))
-        axis = to_hand / max(distance, 1e-9)
-        reach = min(max(distance, abs(self._l1 - self._l2) + 1e-6), self._l1 + self._l2 - 1e-6)
-        along = (self._l1**2 - self._l2**2 + reach**2) / (2.0 * reach)
+        distance = max(math.dist(shoulder, hand), 1e-9)
+        axis = (
+            (hand[0] - shoulder[0]) / distance,
+            (hand[1] - shoulder[1]) / distance,
+            (hand[2] - shoulder[2]) / distance,
+        )
+        l1, l2 = self._l1, self._l2
+        reach = min(max(distance, abs(l1 - l2) + 1e-6), l1 + l2 - 1e-6)
+        along = (l1 * l1 - l2 * l2 + reach * reach) / (2.0 * reach)
+        height = math.sqrt(max(l1 * l1 - along * along, 0.0))
         # The elbow bends down, slightly back and out, as when holding a bag in front.
-        pole = np.array([0.4, 0.3, -1.0]) - axis * (0.4 * axis[0] + 0.3 * axis[1] - axis[2])
-        pole /= max(float(np.linalg.norm(pole)), 1e-9)
-        elbow = shoulder + along * axis + math.sqrt(max(self._l1**2 - along**2, 0.0)) * pole
-        forward = torso[:, 0]
-        self._place(data, self._upper, shoulder, elbow - shoulder, forward)
-        self._place(data, self._fore, elbow, shoulder + reach * axis - elbow, forward)
-        data.mocap_quat[self._hand] = data.mocap_quat[self._fore]
+        pole = _unit(_reject((0.4, 0.3, -1.0), axis))
+        elbow = (
+            shoulder[0] + along * axis[0] + height * pole[0],
+            shoulder[1] + along * axis[1] + height * pole[1],
+            shoulder[2] + along * axis[2] + height * pole[2],
+        )
+        wrist_end = (
+            shoulder[0] + reach * axis[0],
+            shoulder[1] + reach * axis[1],
+            shoulder[2] + reach * axis[2],
+        )
+        self._place(data, self._upper, shoulder, elbow, forward)
+        fore = self._place(data, self._fore, elbow, wrist_end, forward)
+        data.mocap_quat[self._hand] = fore
 
-    def _place(self, data, mocap: int, origin, direction, forward) -> None:
+    @staticmethod
+    def _place(data, mocap: int, start, end, forward) -> tuple[float, float, float, float]:
         # A limb's ISB frame: -y along the limb, x as close to the body's anterior as it can be.
-        y = -direction / max(float(np.linalg.norm(direction)), 1e-9)
-        x = forward - y * float(forward @ y)
-        x /= max(float(np.linalg.norm(x)), 1e-9)
-        rotation = np.column_stack([x, y, np.cross(x, y)])
-        mujoco.mju_mat2Quat(self._quat, rotation.ravel())
-        data.mocap_pos[mocap] = origin
-        data.mocap_quat[mocap] = self._quat
+        y = _unit((start[0] - end[0], start[1] - end[1], start[2] - end[2]))
+        x = _unit(_reject(forward, y))
+        quat = _columns_to_quat(x, y, _cross(x, y))
+        data.mocap_pos[mocap] = start
+        data.mocap_quat[mocap] = quat
+        return quat
+
+
+def _cross(a, b) -> tuple[float, float, float]:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _reject(v, unit) -> tuple[float, float, float]:
+    """``v`` less its component along ``unit``."""
+    dot = v[0] * unit[0] + v[1] * unit[1] + v[2] * unit[2]
+    return (v[0] - dot * unit[0], v[1] - dot * unit[1], v[2] - dot * unit[2])
+
+
+def _unit(v) -> tuple[float, float, float]:
+    norm = max(math.hypot(*v), 1e-12)
+    return (v[0] / norm, v[1] / norm, v[2] / norm)
+
+
+def _quat_mul(a, b) -> tuple[float, float, float, float]:
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
+
+
+def _columns_to_quat(x, y, z) -> tuple[float, float, float, float]:
+    """Unit quaternion (w, x, y, z) of the rotation whose matrix has columns ``x, y, z``."""
+    # Shepperd's method: divide by the largest of the four candidate magnitudes.
+    trace = x[0] + y[1] + z[2]
+    if trace > 0.0:
+        s = 2.0 * math.sqrt(1.0 + trace)
+        return (0.25 * s, (y[2] - z[1]) / s, (z[0] - x[2]) / s, (x[1] - y[0]) / s)
+    if x[0] > y[1] and x[0] > z[2]:
+        s = 2.0 * math.sqrt(1.0 + x[0] - y[1] - z[2])
+        return ((y[2] - z[1]) / s, 0.25 * s, (y[0] + x[1]) / s, (z[0] + x[2]) / s)
+    if y[1] > z[2]:
+        s = 2.0 * math.sqrt(1.0 + y[1] - x[0] - z[2])
+        return ((z[0] - x[2]) / s, (y[0] + x[1]) / s, 0.25 * s, (z[1] + y[2]) / s)
+    s = 2.0 * math.sqrt(1.0 + z[2] - x[0] - y[1])
+    return ((x[1] - y[0]) / s, (z[0] + x[2]) / s, (z[1] + y[2]) / s, 0.25 * s)
 
 
 def _quat(rotation: np.ndarray) -> np.ndarray:
