@@ -1,0 +1,180 @@
+"""The impedance controller against MuJoCo's forward dynamics and the paper's unit mass."""
+
+import mujoco
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+from wam_mic import ImpedanceCommand
+from wam_mic.control import ControllerConfig, ControlMode, ImpedanceController, rotation_error
+from wam_mic.robot import WamModel, wam_xml_path
+from wam_mic.sim import simulate_pointmass
+from wam_mic.sim.playback import HandPlayback
+
+
+@pytest.fixture(scope="module")
+def wam():
+    return WamModel()
+
+
+@pytest.fixture(scope="module")
+def mj():
+    model = mujoco.MjModel.from_xml_path(str(wam_xml_path()))
+    model.dof_damping[:] = 0.0  # the controller does not model joint friction
+    return model, mujoco.MjData(model)
+
+
+def _controller(wam, mode, **kwargs):
+    R_ref = wam.ee_rotation(wam.q_home)
+    config = ControllerConfig(mode=mode, **kwargs)
+    return ImpedanceController(wam.tau_max, wam.q_min, wam.q_max, wam.q_home, R_ref, config)
+
+
+def _command(x_des, k_P=50.0, k_V=10.0, xd_des=(0.0, 0.0, 0.0)):
+    return ImpedanceCommand(
+        x_des=np.asarray(x_des, float),
+        xd_des=np.asarray(xd_des, float),
+        K_P=k_P * np.eye(3),
+        K_V=k_V * np.eye(3),
+        variance=np.ones(6),
+        energy=np.ones(3),
+    )
+
+
+def _mujoco_flange_acceleration(mj, q, qd, tau):
+    """Flange linear acceleration [m/s^2] from MuJoCo's forward dynamics under ``tau``."""
+    model, data = mj
+    data.qpos[:], data.qvel[:], data.ctrl[:] = q, qd, tau
+    mujoco.mj_forward(model, data)
+    site = model.site("ee_site").id
+    jacp = np.zeros((3, model.nv))
+    mujoco.mj_jacSite(model, data, jacp, None, site)
+    # Jdot qd by finite differences of J along the motion.
+    eps = 1e-7
+    data.qpos[:] = q + eps * qd
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_comPos(model, data)
+    jacp_next = np.zeros((3, model.nv))
+    mujoco.mj_jacSite(model, data, jacp_next, None, site)
+    return jacp @ data.qacc + (jacp_next - jacp) / eps @ qd
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_unit_mass_mode_makes_the_flange_accelerate_as_u(wam, mj, seed):
+    """Assumption 2 of the paper: with perfect dynamics compensation, xdd = u."""
+    rng = np.random.default_rng(seed)
+    q = wam.q_home + rng.normal(0.0, 0.15, 7)
+    qd = rng.normal(0.0, 0.3, 7)
+    controller = _controller(wam, ControlMode.UNIT_MASS)
+    state = wam.state(q, qd)
+    command = _command(state.x + rng.normal(0.0, 0.01, 3), k_P=40.0, k_V=8.0)
+    out = controller.torques(q, qd, state, command)
+    assert not out.saturated and not out.fallback
+    np.testing.assert_allclose(out.u, command.force(state.x, state.xd), rtol=1e-12)
+    model, data = mj
+    xdd = _mujoco_flange_acceleration(mj, q, qd, out.tau)
+    np.testing.assert_allclose(xdd, out.u, atol=2e-4 * max(1.0, np.abs(out.u).max()))
+
+
+def test_impedance_mode_applies_u_as_a_force(wam):
+    rng = np.random.default_rng(1)
+    q, qd = wam.q_home + rng.normal(0, 0.1, 7), np.zeros(7)
+    state = wam.state(q, qd)
+    controller = _controller(wam, ControlMode.IMPEDANCE, K_null=0.0, D_null=0.0, K_rot=0.0)
+    out = controller.torques(q, qd, state, _command(state.x + [0.02, -0.01, 0.03]))
+    np.testing.assert_allclose(out.wrench[:3], out.u)
+    np.testing.assert_allclose(out.tau, state.J.T @ out.wrench + state.g, atol=1e-9)
+
+
+def test_posture_torque_stays_in_the_null_space(wam, mj):
+    rng = np.random.default_rng(2)
+    q, qd = wam.q_home + rng.normal(0, 0.15, 7), rng.normal(0, 0.2, 7)
+    state = wam.state(q, qd)
+    command = _command(state.x, k_P=30.0, k_V=5.0)
+    soft = _controller(wam, ControlMode.UNIT_MASS, K_null=0.0, D_null=0.0)
+    stiff = _controller(wam, ControlMode.UNIT_MASS, K_null=25.0, D_null=3.0)
+    tau_soft = soft.torques(q, qd, state, command).tau
+    tau_stiff = stiff.torques(q, qd, state, command).tau
+    assert np.linalg.norm(tau_stiff - tau_soft) > 0.1
+    # Different torques, same flange acceleration: the posture task is invisible to the flange.
+    np.testing.assert_allclose(
+        _mujoco_flange_acceleration(mj, q, qd, tau_stiff),
+        _mujoco_flange_acceleration(mj, q, qd, tau_soft),
+        atol=1e-4,
+    )
+
+
+def test_step_response_on_the_wam_matches_the_unit_mass(wam, mj):
+    """UNIT_MASS mode: the flange follows the double integrator of the learning core."""
+    model, data = mj
+    k_P, k_V, step = 60.0, 14.0, np.array([0.03, -0.04, 0.05])
+    q = wam.q_home.copy()
+    x0 = wam.ee_position(q)
+    controller = _controller(wam, ControlMode.UNIT_MASS)
+    command = _command(x0 + step, k_P=k_P, k_V=k_V)
+    mujoco.mj_resetData(model, data)
+    data.qpos[:] = q
+    dt, n = model.opt.timestep, 1500
+    x_wam = np.empty((n, 3))
+    for i in range(n):
+        q, qd = data.qpos.copy(), data.qvel.copy()
+        state = wam.state(q, qd)
+        x_wam[i] = state.x
+        data.ctrl[:] = controller.torques(q, qd, state, command).tau
+        mujoco.mj_step(model, data)
+
+    class Fixed:
+        def __call__(self, query):
+            return ImpedanceCommand.concatenate([command] * len(query))
+
+    reference = simulate_pointmass(
+        Fixed(), HandPlayback.held(np.zeros(3), (n - 1) * dt), dt=dt, x0=x0, xd0=np.zeros(3)
+    )
+    assert np.max(np.abs(x_wam - reference.x)) < 1e-3
+    np.testing.assert_allclose(x_wam[-1], x0 + step, atol=2e-3)
+
+
+def test_rotation_error_is_the_log_map():
+    rng = np.random.default_rng(3)
+    for angle in (1e-9, 1e-3, 0.5, 2.0, np.pi - 1e-4, np.pi - 1e-8):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        R = Rotation.random(random_state=int(rng.integers(1 << 31))).as_matrix()
+        R_ref = Rotation.from_rotvec(angle * axis).as_matrix() @ R
+        error = rotation_error(R_ref, R)
+        np.testing.assert_allclose(Rotation.from_rotvec(error).as_matrix(), R_ref @ R.T, atol=1e-6)
+        assert np.linalg.norm(error) == pytest.approx(angle, abs=1e-6)
+
+
+def test_torques_saturate_at_the_actuator_limits(wam):
+    q, qd = wam.q_home.copy(), np.zeros(7)
+    state = wam.state(q, qd)
+    controller = _controller(wam, ControlMode.UNIT_MASS)
+    out = controller.torques(q, qd, state, _command(state.x + 1.0, k_P=1e6, k_V=1e3))
+    assert out.saturated
+    assert np.all(np.abs(out.tau) <= wam.tau_max)
+    assert np.any(np.abs(out.tau) == wam.tau_max)
+
+
+finite_or_not = st.floats(allow_nan=True, allow_infinity=True, width=64)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    x_des=st.lists(finite_or_not, min_size=3, max_size=3),
+    gains=st.lists(finite_or_not, min_size=2, max_size=2),
+    mode=st.sampled_from(list(ControlMode)),
+    q_noise=st.lists(st.floats(-3, 3), min_size=7, max_size=7),
+)
+def test_never_nan_never_beyond_limits(wam, x_des, gains, mode, q_noise):
+    q = np.clip(wam.q_home + np.asarray(q_noise), wam.q_min, wam.q_max)
+    qd = np.asarray(q_noise)
+    state = wam.state(q, qd)
+    controller = _controller(wam, mode)
+    out = controller.torques(q, qd, state, _command(x_des, k_P=gains[0], k_V=gains[1]))
+    assert np.all(np.isfinite(out.tau))
+    assert np.all(np.abs(out.tau) <= wam.tau_max)
+    if not np.all(np.isfinite(x_des + gains)):
+        assert out.fallback

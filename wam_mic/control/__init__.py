@@ -1,0 +1,19 @@
+"""Control: an ImpedanceCommand and the robot's state to joint torques (plain arrays)."""
+
+from wam_mic.control.impedance import (
+    ArmState,
+    ControllerConfig,
+    ControlMode,
+    ControlOutput,
+    ImpedanceController,
+    rotation_error,
+)
+
+__all__ = [
+    "ArmState",
+    "ControlMode",
+    "ControlOutput",
+    "ControllerConfig",
+    "ImpedanceController",
+    "rotation_error",
+]

@@ -1,0 +1,223 @@
+"""Cartesian impedance control of the WAM: an ImpedanceCommand and the robot's state to torques.
+
+Works on plain arrays (a :class:`~wam_mic.robot.RobotState`-like object and a command), so it
+is tested without a simulator. The translational task is the policy's::
+
+    u = K_P (x_des - x) + K_V (xd_des - xd)                                (Eq. 2)
+
+The flange orientation is held by a fixed rotational stiffness, the redundant degree of
+freedom by a posture stiffness in the dynamically consistent null space, and the torques
+saturate at the actuator limits. Two dynamics-compensation modes (:class:`ControlMode`):
+
+- ``UNIT_MASS``: ``tau = J^T Lambda (a - Jdot qd) + h(q, qd)`` with ``a = [u; alpha]``, so the
+  flange accelerates as ``xdd = u``: the paper's unit mass, its assumption 2 ("perfect
+  dynamics compensation"). ``Lambda`` is the 6x6 operational-space inertia.
+- ``IMPEDANCE``: ``tau = J^T [u; m] + g(q)``: ``u`` is applied as a force [N] on the real
+  arm, whose apparent mass is ``Lambda``; gravity alone is compensated.
+
+Both add ``N^T tau_0`` with ``N^T = I - J^T Jbar^T``, ``Jbar = M^-1 J^T Lambda``, and
+``tau_0`` a posture PD towards ``q_posture`` plus a push away from joint limits.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from wam_mic.policy.command import ImpedanceCommand
+
+N_JOINTS = 7
+
+
+class ControlMode(enum.Enum):
+    """How the Cartesian command becomes a wrench; see the module docstring."""
+
+    UNIT_MASS = "unit_mass"
+    IMPEDANCE = "impedance"
+
+
+class ArmState(Protocol):
+    """What the controller reads of the robot (:class:`wam_mic.robot.RobotState` has it)."""
+
+    x: np.ndarray  # (3,) flange position [m]
+    xd: np.ndarray  # (3,) flange linear velocity [m/s]
+    R: np.ndarray  # (3, 3) flange orientation
+    J: np.ndarray  # (6, 7) flange Jacobian, linear then angular
+    M: np.ndarray  # (7, 7) mass matrix [kg m^2]
+    g: np.ndarray  # (7,) gravity torques [N m]
+    h: np.ndarray  # (7,) C(q, qd) qd + g(q) [N m]
+    Jdot_qd: np.ndarray  # (6,) flange acceleration at qdd = 0 [m/s^2, rad/s^2]
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Gains and settings of :class:`ImpedanceController`."""
+
+    mode: ControlMode = ControlMode.UNIT_MASS
+    """Dynamics compensation."""
+    K_rot: float = 400.0
+    """Orientation stiffness: [1/s^2] per unit rotational inertia in ``UNIT_MASS``, [N m/rad]
+    in ``IMPEDANCE``."""
+    D_rot: float = 40.0
+    """Orientation damping: [1/s] in ``UNIT_MASS`` (critical for ``K_rot``), [N m s/rad] in
+    ``IMPEDANCE``."""
+    K_null: float = 10.0
+    """Posture stiffness in the null space, [N m/rad]."""
+    D_null: float = 1.0
+    """Posture damping in the null space, [N m s/rad]."""
+    limit_margin: float = 0.3
+    """Distance to a joint limit below which the limit push acts, [rad]."""
+    K_limit: float = 30.0
+    """Stiffness of the push away from a joint limit, [N m/rad] per rad inside the margin."""
+    singular_damping: float = 1e-6
+    """Added to the diagonal of ``J M^-1 J^T`` before inverting it for ``Lambda`` (damped
+    least squares), [1/kg]: keeps ``Lambda`` finite at a singularity."""
+    payload_force: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Feed-forward force on the flange, task frame, [N]: e.g. the carried bag's weight share,
+    upwards, so the policy's (sometimes very soft) stiffness does not have to hold it."""
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """One tick of the controller."""
+
+    tau: np.ndarray
+    """Joint torques after saturation, shape (7,), [N m]."""
+    u: np.ndarray
+    """Policy's translational command ``K_P (x_des - x) + K_V (xd_des - xd)``, shape (3,)."""
+    wrench: np.ndarray
+    """Task-space wrench ``F`` applied through ``J^T``, shape (6,), [N, N m]."""
+    saturated: bool
+    """Whether any joint torque was clipped to its limit."""
+    fallback: bool
+    """Whether non-finite input made the controller fall back to gravity compensation."""
+
+
+def rotation_error(R_ref: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Rotation vector of ``R_ref R^T``, shape (3,), [rad], in the frame of both rotations'
+    columns: the rotation that takes ``R`` to ``R_ref`` (log map, robust near 0 and pi)."""
+    E = R_ref @ R.T
+    cos = np.clip(0.5 * (np.trace(E) - 1.0), -1.0, 1.0)
+    angle = np.arccos(cos)
+    skew = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+    if angle < 1e-6:
+        return skew  # sin(angle) ~ angle: the skew part is the rotation vector
+    if np.pi - angle < 1e-3:
+        # Near pi the skew part vanishes; the symmetric part cos I + (1 - cos) n n^T gives
+        # the axis n up to sign, and the (small) skew part gives the sign.
+        nn = (0.5 * (E + E.T) - cos * np.eye(3)) / (1.0 - cos)
+        k = int(np.argmax(np.diag(nn)))
+        axis = nn[:, k] / np.sqrt(nn[k, k])
+        if axis @ skew < 0.0:
+            axis = -axis
+        return angle * axis
+    return angle / np.sin(angle) * skew
+
+
+class ImpedanceController:
+    """Torques ``tau`` (7,) [N m] from a command and the arm's state, saturated at ``tau_max``.
+
+    Args:
+        tau_max: torque limits, shape (7,), [N m], > 0.
+        q_min, q_max: joint limits, shape (7,), [rad].
+        q_posture: posture the null space is pulled towards, shape (7,), [rad].
+        R_ref: flange orientation to hold, shape (3, 3).
+        config: gains and mode.
+    """
+
+    def __init__(
+        self, tau_max, q_min, q_max, q_posture, R_ref, config: ControllerConfig | None = None
+    ):
+        self.config = config or ControllerConfig()
+        self.tau_max = np.asarray(tau_max, dtype=float).copy()
+        self.q_min = np.asarray(q_min, dtype=float).copy()
+        self.q_max = np.asarray(q_max, dtype=float).copy()
+        self.q_posture = np.asarray(q_posture, dtype=float).copy()
+        self.R_ref = np.asarray(R_ref, dtype=float).copy()
+        self._payload = np.asarray(self.config.payload_force, dtype=float)
+        self._eye7 = np.eye(N_JOINTS)
+        if np.any(self.tau_max <= 0) or self.tau_max.shape != (N_JOINTS,):
+            raise ValueError("tau_max: expected 7 positive torque limits")
+
+    def _posture_torque(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        c = self.config
+        tau_0 = c.K_null * (self.q_posture - q) - c.D_null * qd
+        # Push out of the margin near each limit (zero inside the free range).
+        tau_0 += c.K_limit * np.maximum(0.0, self.q_min + c.limit_margin - q)
+        tau_0 -= c.K_limit * np.maximum(0.0, q - (self.q_max - c.limit_margin))
+        return tau_0
+
+    def torques(self, q, qd, state: ArmState, command: ImpedanceCommand) -> ControlOutput:
+        """One control tick.
+
+        Args:
+            q, qd: joint positions [rad] and velocities [rad/s], shape (7,).
+            state: the arm's kinematics and dynamics at ``(q, qd)``.
+            command: one (non-batched) command from a policy.
+        """
+        c = self.config
+        inputs = (
+            q,
+            qd,
+            state.x,
+            state.xd,
+            state.J,
+            state.M,
+            state.h,
+            state.Jdot_qd,
+            command.x_des,
+            command.xd_des,
+            command.K_P,
+            command.K_V,
+        )
+        if not all(np.all(np.isfinite(a)) for a in inputs):
+            return self._fallback(state)
+
+        # Finite but absurd inputs (1e300 m away) overflow to inf: caught below, not warned.
+        with np.errstate(over="ignore", invalid="ignore"):
+            return self._torques(q, qd, state, command)
+
+    def _torques(self, q, qd, state: ArmState, command: ImpedanceCommand) -> ControlOutput:
+        c = self.config
+        u = command.K_P @ (command.x_des - state.x) + command.K_V @ (command.xd_des - state.xd)
+        J = state.J
+        omega = J[3:] @ qd
+        M_inv_JT = np.linalg.solve(state.M, J.T)  # (7, 6)
+        inverse_inertia = J @ M_inv_JT
+        inverse_inertia[np.diag_indices(6)] += c.singular_damping
+        Lambda = np.linalg.inv(inverse_inertia)
+        Lambda = 0.5 * (Lambda + Lambda.T)
+        e_rot = rotation_error(self.R_ref, state.R)
+
+        if c.mode is ControlMode.UNIT_MASS:
+            a = np.concatenate([u, c.K_rot * e_rot - c.D_rot * omega])
+            wrench = Lambda @ (a - state.Jdot_qd)
+            bias = state.h
+        else:
+            wrench = np.concatenate([u, c.K_rot * e_rot - c.D_rot * omega])
+            bias = state.g
+        wrench[:3] += self._payload
+        # Dynamically consistent null-space projector N^T = I - J^T Jbar^T, Jbar = M^-1 J^T Lambda.
+        N_T = self._eye7 - J.T @ (Lambda @ M_inv_JT.T)
+        tau = J.T @ wrench + bias + N_T @ self._posture_torque(q, qd)
+        if not np.all(np.isfinite(tau)):
+            return self._fallback(state)
+        clipped = np.clip(tau, -self.tau_max, self.tau_max)
+        return ControlOutput(
+            tau=clipped,
+            u=u,
+            wrench=wrench,
+            saturated=bool(np.any(clipped != tau)),
+            fallback=False,
+        )
+
+    def _fallback(self, state: ArmState) -> ControlOutput:
+        """Gravity compensation alone (or zero torque if even that is not finite)."""
+        g = np.asarray(state.g, dtype=float)
+        tau = np.clip(g, -self.tau_max, self.tau_max) if np.all(np.isfinite(g)) else np.zeros(7)
+        return ControlOutput(
+            tau=tau, u=np.zeros(3), wrench=np.zeros(6), saturated=False, fallback=True
+        )
