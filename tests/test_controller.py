@@ -73,7 +73,6 @@ def test_unit_mass_mode_makes_the_flange_accelerate_as_u(wam, mj, seed):
     out = controller.torques(q, qd, state, command)
     assert not out.saturated and not out.fallback
     np.testing.assert_allclose(out.u, command.force(state.x, state.xd), rtol=1e-12)
-    model, data = mj
     xdd = _mujoco_flange_acceleration(mj, q, qd, out.tau)
     np.testing.assert_allclose(xdd, out.u, atol=2e-4 * max(1.0, np.abs(out.u).max()))
 
@@ -83,7 +82,7 @@ def test_impedance_mode_applies_u_as_a_force(wam):
     q, qd = wam.q_home + rng.normal(0, 0.1, 7), np.zeros(7)
     state = wam.state(q, qd)
     controller = _controller(wam, ControlMode.IMPEDANCE, K_null=0.0, D_null=0.0, K_rot=0.0)
-    out = controller.torques(q, qd, state, _command(state.x + [0.02, -0.01, 0.03]))
+    out = controller.torques(q, qd, state, _command(state.x + np.array([0.02, -0.01, 0.03])))
     np.testing.assert_allclose(out.wrench[:3], out.u)
     np.testing.assert_allclose(out.tau, state.J.T @ out.wrench + state.g, atol=1e-9)
 

@@ -158,7 +158,6 @@ class ImpedanceController:
             state: the arm's kinematics and dynamics at ``(q, qd)``.
             command: one (non-batched) command from a policy.
         """
-        c = self.config
         inputs = (
             q,
             qd,
