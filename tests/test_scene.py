@@ -301,6 +301,8 @@ def test_human_stands_on_the_floor_at_human_size_with_the_arm_to_the_hand(scene,
         ("coupling_solimp", (0.99, 0.95, 0.001)),
         ("mount_height", 0.2),
         ("table_clearance", -0.01),
+        ("table_near_edge", 0.4),
+        ("table_size", (0.2, 0.7)),
     ],
 )
 def test_bad_config_raises_naming_the_field(field, value):

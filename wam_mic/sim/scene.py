@@ -1,18 +1,5 @@
 """The bag-carrying scene: the WAM on a pedestal, a table, a two-handled bag and the human."""
 
-# The scene is composed in code with dm_control.mjcf: the robot's own MJCF file is attached to a
-# pedestal, and every prop is added element by element. Nothing here is read from another
-# project's scene file.
-#
-# Coupling. The bag is a rigid free body. Its robot handle is held to the WAM's ``ee_site`` and
-# its human handle to the hand's grip site by two site-based ``connect`` equalities (ball
-# joints: position only, the bag may turn freely about either handle). Together they fix the
-# distance between EE and hand to the handle span, and leave the bag one free swing about the
-# line through its handles, along which it hangs under gravity. Consequences for the robot: the
-# bag's weight (half of it at rest, its centre of mass lies midway between the handles) and any
-# pull or push of the human along the bag load the EE; sideways motions of the hand only turn
-# the bag. A controller may compensate the weight with ``Scene.bag_mass``.
-
 from __future__ import annotations
 
 import math
@@ -78,7 +65,8 @@ def human_description_dir() -> Path:
     """Folder of example-robot-data's ``human_description`` (its URDF and STL meshes).
 
     Found through the installed files of the distribution ``example-robot-data`` (a cmeel
-    package, so ``import example_robot_data`` need not work).
+    package, so ``import example_robot_data`` need not work). The human model is BSD-2-Clause,
+    "original work by Gepetto Team members" (its README.md).
 
     Raises:
         FileNotFoundError: the distribution is not installed or lacks ``human.urdf``.
@@ -170,6 +158,19 @@ class SceneConfig:
             raise InputError(
                 f"bag_size: length {self.bag_size[0]} m overhangs the handle span "
                 f"{self.handle_span} m by more than 0.05 m at each end"
+            )
+        half_width = 0.5 * self.bag_size[1]
+        end_x2 = self.carry_end_task[1]
+        far_edge = self.table_near_edge + self.table_size[1]
+        if not (self.table_near_edge < end_x2 - half_width and end_x2 + half_width < far_edge):
+            raise InputError(
+                f"table_near_edge: the table spans x2 = [{self.table_near_edge}, {far_edge}] m, "
+                f"which does not hold the bag at the carry's end (x2 = {end_x2} +- {half_width})"
+            )
+        if self.table_size[0] < self.bag_size[0]:
+            raise InputError(
+                f"table_size: {self.table_size[0]} m along x1 is shorter than the bag "
+                f"({self.bag_size[0]} m)"
             )
         if self.table_top_height < 0.1:
             raise InputError(
@@ -390,6 +391,20 @@ class Scene:
 
 def build_scene(config: SceneConfig | None = None) -> Scene:
     """Compose and compile the bag-carrying scene.
+
+    Composition: the robot's own MJCF file is attached with ``dm_control.mjcf`` to a site on
+    top of a pedestal, and every prop (floor, lights, table, bag, hand, human, cameras) is added
+    element by element; no scene file is read.
+
+    Coupling: the bag is a rigid free body. Its robot handle is held to the WAM's ``ee_site``
+    and its human handle to the hand's grip site by two site-based ``connect`` equalities (ball
+    joints: position only, the bag turns freely about either grip), soft as set by
+    ``coupling_solref`` and ``coupling_solimp``. Together they fix the EE-to-hand distance to
+    ``handle_span`` and leave the bag one swing, about the line through its grips, along which
+    it hangs under gravity. For the robot this means: the bag's weight loads the EE (half of it
+    at rest, the centre of mass lying midway between the grips; compensate it with
+    :attr:`Scene.bag_mass`), and so does any pull or push of the human along the bag, while
+    sideways motions of the hand only turn the bag. The bag never collides with the robot.
 
     Args:
         config: what to build; ``None`` takes the defaults of :class:`SceneConfig`.
@@ -645,16 +660,8 @@ def _add_hand(root: mjcf.RootElement, human_dir: Path) -> mjcf.Element:
 
 
 # --- The human body ------------------------------------------------------------------------
-#
-# example-robot-data's human_description (BSD-2-Clause, "original work by Gepetto Team members",
-# see its README.md) gives a URDF in the ISB convention (x anterior, y superior, z to the right)
-# with STL meshes. The STL units are neither mm nor m: each visual carries its own scale
-# (~0.006, per axis), read here from the URDF. In the URDF's zero pose the human stands with the
-# arms hanging. Here the human faces the robot (-x1), so the right side is +x2, and is split into
-# visual-only mocap bodies posed every tick from the hand: the legs and pelvis stand on the floor
-# a fixed standoff behind the hand (the human side-steps with the carry); the upper body leans
-# forward about the lumbar joint just enough for the hand to be within reach; the right upper
-# arm and forearm solve a two-link IK from the shoulder to the hand, the elbow pointing down.
+# In the URDF's zero pose the human stands with the arms hanging; its frames follow the ISB
+# convention (x anterior, y superior, z to the right).
 
 _R_WORLD_HUMAN = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
 """Rotation world <- ISB for a human facing -x1: anterior -x1, superior +z, right +x2."""
@@ -810,7 +817,17 @@ class _RigSpec:
 
 
 def _add_human(root: mjcf.RootElement, human_dir: Path) -> _RigSpec:
-    """The posed human body, as four visual-only mocap bodies; returns its geometry."""
+    """The posed human body, as four visual-only mocap bodies; returns its geometry.
+
+    The body is example-robot-data's ``human_description`` (BSD-2-Clause, "original work by
+    Gepetto Team members", per its README.md). Its STL files are in neither mm nor m: each
+    URDF visual carries its own scale (~0.006, per axis), which is applied here. Facing the
+    robot (-x1), the human's right is +x2. The bodies are posed from the hand (see
+    :class:`_HumanRig`): legs and pelvis stand on the floor ``human_standoff`` behind the hand
+    (the human side-steps with the carry), the upper body leans forward about the lumbar joint
+    just enough to bring the hand within reach, and the right upper arm and forearm solve a
+    two-link IK from the shoulder to the hand.
+    """
     links = _read_urdf(human_dir / "robots" / "human.urdf")
     for name, rgba in (
         ("clothes", [0.25, 0.35, 0.55, 1.0]),
