@@ -308,3 +308,17 @@ def test_human_stands_on_the_floor_at_human_size_with_the_arm_to_the_hand(scene,
 def test_bad_config_raises_naming_the_field(field, value):
     with pytest.raises(InputError, match=field):
         SceneConfig(**{field: value})
+
+
+def test_reset_at_a_given_posture_puts_the_bag_and_hand_at_its_ee(scene, data):
+    q = scene.home_qpos + np.array([0.3, -0.2, 0.1, -0.3, 0.2, 0.1, 0.0])
+    scene.reset(data, qpos=q)
+    np.testing.assert_array_equal(scene.joint_positions(data), q)
+    robot_grip, human_grip = scene.handle_positions(data)
+    np.testing.assert_allclose(robot_grip, scene.ee_position(data), atol=1e-12)
+    np.testing.assert_allclose(
+        human_grip - robot_grip, [scene.config.handle_span, 0.0, 0.0], atol=1e-12
+    )
+    np.testing.assert_allclose(scene.hand_position(data), human_grip, atol=1e-12)
+    with pytest.raises(InputError, match="qpos"):
+        scene.reset(data, qpos=np.zeros(6))

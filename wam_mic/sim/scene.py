@@ -291,14 +291,28 @@ class Scene:
             raise InputError(f"name: the WAM has no {obj.name[6:].lower()} {name!r}")
         return index
 
-    def reset(self, data: mujoco.MjData) -> None:
-        """Reset ``data`` to the WAM's home pose holding the bag, the hand at the other handle.
+    def reset(self, data: mujoco.MjData, qpos: np.ndarray | None = None) -> None:
+        """Reset ``data``: the WAM at rest holding the bag, the hand at the bag's other handle.
+
+        Args:
+            data: the data to reset (of :attr:`model`).
+            qpos: joint positions of the WAM, shape (7,) [rad]; ``None`` is the ``home``
+                keyframe.
 
         The bag hangs level, its handle axis along +x1, so the hand sits ``handle_span`` in
         front of the EE. Velocities, controls and applied forces are zero; ``mj_forward`` is run.
+
+        Raises:
+            InputError: ``qpos`` is not 7 finite numbers.
         """
+        if qpos is None:
+            qpos = self.home_qpos
+        else:
+            qpos = np.asarray(qpos, dtype=float)
+            if qpos.shape != (N_JOINTS,) or not np.all(np.isfinite(qpos)):
+                raise InputError(f"qpos: expected {N_JOINTS} finite joint positions, got {qpos}")
         mujoco.mj_resetData(self.model, data)
-        data.qpos[self.qpos_adr] = self.home_qpos
+        data.qpos[self.qpos_adr] = qpos
         mujoco.mj_kinematics(self.model, data)
         p_world_ee = data.site_xpos[self.ee_site_id].copy()
         p_world_hand = p_world_ee + np.array([self.config.handle_span, 0.0, 0.0])
