@@ -129,7 +129,23 @@ def run(
         if progress is not None:
             progress(1.0)
     else:
-        raise NotImplementedError("plant.kind = 'wam' is wired in by the WAM's issue")
+        # Imported here: the unit-mass runs need neither MuJoCo nor Pinocchio.
+        from wam_mic.control.impedance import ControlMode
+        from wam_mic.sim.scene import SceneConfig, build_scene
+        from wam_mic.sim.wam import WamRunConfig, simulate_wam
+
+        scene = build_scene(
+            SceneConfig(timestep=scenario.plant.dt, bag_mass=scenario.plant.bag_mass)
+        )
+        log = simulate_wam(
+            policy,
+            hand,
+            scene=scene,
+            config=WamRunConfig(mode=ControlMode(scenario.plant.compensation)),
+            duration=scenario.duration,
+            perturbations=pulses,
+            progress=progress,
+        )
     wall_time = _time.perf_counter() - started
     summary = _summary(scenario, seed, log, reference, demos, policy, points, pulses, wall_time)
     return RunResult(scenario, seed, log, reference, demos, policy, points, summary)

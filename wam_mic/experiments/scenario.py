@@ -223,8 +223,8 @@ def _check(scenario: Scenario, source: str) -> None:
 
     if scenario.plant.dt <= 0 or scenario.plant.dt > 0.01:
         fail(f"plant.dt: must be in (0, 0.01] s, got {scenario.plant.dt}")
-    if scenario.plant.bag_mass < 0:
-        fail(f"plant.bag_mass: must be >= 0 kg, got {scenario.plant.bag_mass}")
+    if scenario.plant.bag_mass <= 0:
+        fail(f"plant.bag_mass: must be > 0 kg, got {scenario.plant.bag_mass}")
     for name in ("lambda_R", "lambda_E", "length_scale", "signal_variance", "noise_variance"):
         if getattr(scenario.policy, name) <= 0:
             fail(f"policy.{name}: must be > 0, got {getattr(scenario.policy, name)}")

@@ -37,6 +37,9 @@ class TickLog:
     """WAM only: applied joint torques after saturation, shape (N, 7), [N m]."""
     tau_max: np.ndarray | None = None
     """WAM only: actuator torque limits, shape (7,), [N m]."""
+    bag_pose: np.ndarray | None = None
+    """WAM only: the bag's free-joint pose, position (task frame) then quaternion (w, x, y,
+    z), shape (N, 7), [m, -]."""
 
     def __len__(self) -> int:
         return len(self.time)

@@ -1,0 +1,139 @@
+"""The physics loop: the policy drives the simulated WAM through the impedance controller.
+
+Per tick (1 kHz by default): play the human hand back, query the policy with it, compute the
+arm's state with Pinocchio, the torques with the controller, apply them and any perturbation
+force in MuJoCo, and ``mj_step``. Every tick is logged into a :class:`TickLog`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from wam_mic.control.impedance import ControllerConfig, ControlMode, ImpedanceController
+from wam_mic.policy.command import ImpedanceCommand
+from wam_mic.robot.wam import WamModel
+from wam_mic.sim.log import TickLog
+from wam_mic.sim.playback import ForcePulse, HandPlayback, pulse_forces
+from wam_mic.sim.scene import Scene, SceneConfig, build_scene
+
+Policy = Callable[[np.ndarray], ImpedanceCommand]
+
+
+@dataclass(frozen=True)
+class WamRunConfig:
+    """Settings of :func:`simulate_wam`."""
+
+    mode: ControlMode = ControlMode.UNIT_MASS
+    """Dynamics compensation of the controller."""
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    """Orientation, posture and limit gains (its ``mode`` and ``payload_force`` are set here)."""
+    compensate_bag: bool = True
+    """Feed forward half the bag's weight at the EE (the bag hangs midway between the robot's
+    and the human's handles, so each carries half of it at rest)."""
+
+
+def simulate_wam(
+    policy: Policy,
+    hand: HandPlayback,
+    *,
+    scene: Scene | None = None,
+    robot: WamModel | None = None,
+    config: WamRunConfig | None = None,
+    duration: float | None = None,
+    perturbations: Sequence[ForcePulse] = (),
+    progress: Callable[[float], None] | None = None,
+) -> TickLog:
+    """Run the policy on the WAM in MuJoCo for ``duration`` [s] (the hand's by default).
+
+    The arm starts at rest where the policy first asks it to be: inverse kinematics puts the
+    flange at the first command's ``x_des`` with the orientation of the ``home`` keyframe,
+    which the controller then holds; the bag hangs between the flange and the hand.
+
+    Args:
+        policy: maps a hand position (3,) [m] to an :class:`ImpedanceCommand`.
+        hand: the hand's playback, task frame.
+        scene: the MuJoCo scene (built with defaults if omitted); its timestep is the tick.
+        robot: the Pinocchio model (built from the same MJCF if omitted).
+        config: controller settings.
+        duration: simulated time [s].
+        perturbations: force pulses on the EE, task frame.
+        progress: called now and then with the fraction done.
+    """
+    scene = scene or build_scene(SceneConfig())
+    robot = robot or WamModel(scene.config.wam_xml)
+    config = config or WamRunConfig()
+    model = scene.model
+    data = mujoco.MjData(model)
+    dt = float(model.opt.timestep)
+    duration = hand.duration if duration is None else float(duration)
+    time = np.arange(round(duration / dt) + 1) * dt
+    n_ticks = len(time)
+
+    first = policy(hand(0.0))
+    R_ref = robot.ee_rotation(robot.q_home)
+    q0 = robot.inverse_kinematics(first.x_des, R_ref, q_init=robot.q_home)
+    scene.reset(data, qpos=q0)
+
+    payload = np.zeros(3)
+    if config.compensate_bag:
+        payload = -0.5 * scene.bag_mass * model.opt.gravity
+    controller = ImpedanceController(
+        robot.tau_max,
+        robot.q_min,
+        robot.q_max,
+        q_posture=q0,
+        R_ref=R_ref,
+        config=ControllerConfig(
+            **{
+                **config.controller.__dict__,
+                "mode": config.mode,
+                "payload_force": tuple(payload),
+            }
+        ),
+    )
+
+    f_ext = pulse_forces(tuple(perturbations), time)
+    hand_positions = hand(time)
+    log_q, log_qd, log_tau = (np.empty((n_ticks, 7)) for _ in range(3))
+    log_x, log_xd, log_u = (np.empty((n_ticks, 3)) for _ in range(3))
+    log_bag = np.empty((n_ticks, 7))
+    bag = slice(scene.bag_qpos_adr, scene.bag_qpos_adr + 7)
+    commands: list[ImpedanceCommand] = []
+    report_every = max(1, n_ticks // 100)
+    for n in range(n_ticks):
+        q = scene.joint_positions(data)
+        qd = scene.joint_velocities(data)
+        p_hand = hand_positions[n]
+        scene.set_hand(data, p_hand)
+        command = policy(p_hand)
+        state = robot.state(q, qd)
+        out = controller.torques(q, qd, state, command)
+        scene.set_torques(data, out.tau)
+        scene.apply_ee_force(data, f_ext[n])
+        log_q[n], log_qd[n], log_tau[n] = q, qd, out.tau
+        log_x[n], log_xd[n], log_u[n] = state.x, state.xd, out.u
+        log_bag[n] = data.qpos[bag]
+        commands.append(command)
+        mujoco.mj_step(model, data)
+        if progress is not None and n % report_every == 0:
+            progress(n / n_ticks)
+    if progress is not None:
+        progress(1.0)
+    return TickLog(
+        time=time,
+        hand=hand_positions,
+        x=log_x,
+        xd=log_xd,
+        command=ImpedanceCommand.concatenate(commands),
+        u=log_u,
+        f_ext=f_ext,
+        q=log_q,
+        qd=log_qd,
+        tau=log_tau,
+        tau_max=robot.tau_max.copy(),
+        bag_pose=log_bag - np.r_[scene.task_frame_origin, np.zeros(4)],
+    )
