@@ -17,6 +17,7 @@ Run ``python -m wam_mic.demos.synthetic OUT.npz`` to write one.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -63,10 +64,89 @@ def _min_jerk(t: np.ndarray, start: float, end: float) -> np.ndarray:
     return s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
 
 
+@dataclass(frozen=True)
+class ScriptedMotion:
+    """One seeded draw of the task's motion, in continuous time (task frame, [m], [s])."""
+
+    script: BagCarryingScript
+    lift: tuple[float, float]
+    """Start and end of this draw's lift [s]."""
+    carry: tuple[float, float]
+    """Start and end of this draw's carry [s]."""
+    height: float
+    distance: float
+    sway_phase: float
+    lean: float
+    drop: float
+    tremor_freq: np.ndarray
+    tremor_phase: np.ndarray
+    shift: np.ndarray
+    """Translation that puts the hand on :data:`DEMONSTRATED_POINT` at :attr:`t_pass`."""
+    t_pass: float
+    """When the hand passes through :data:`DEMONSTRATED_POINT` [s]: mid-carry, on a 10 ms
+    grid so that every sample rate of 100 Hz or a multiple of it has a sample there."""
+
+    def _path(self, t: np.ndarray) -> np.ndarray:
+        s_lift, s_carry = _min_jerk(t, *self.lift), _min_jerk(t, *self.carry)
+        sway = (
+            self.script.sway * np.sin(np.pi * s_carry + self.sway_phase) * np.sin(np.pi * s_carry)
+        )
+        rise = self.height * s_lift + self.drop * s_carry
+        return np.asarray(self.script.start) + np.stack(
+            [self.lean * s_lift + sway, self.distance * s_carry, rise], axis=-1
+        )
+
+    def _tremor(self, t: np.ndarray) -> np.ndarray:
+        phase = 2.0 * np.pi * self.tremor_freq * t[..., None] + self.tremor_phase
+        return self.script.tremor * np.sin(phase)
+
+    def hand(self, t) -> np.ndarray:
+        """Hand position(s) at time(s) ``t`` [s]: shape ``t.shape + (3,)``, [m]."""
+        t = np.asarray(t, dtype=float)
+        return self._path(t) + self._tremor(t) + self.shift
+
+    def ee(self, t) -> np.ndarray:
+        """EE position(s) at ``t``: the tremor-free hand path, lagged and offset by the bag."""
+        t = np.asarray(t, dtype=float)
+        return self._path(t - self.script.ee_lag) + np.asarray(self.script.ee_offset) + self.shift
+
+
+def scripted_motion(seed: int = 0, script: BagCarryingScript | None = None) -> ScriptedMotion:
+    """Draw the task's motion with the variability of ``seed`` (``numpy.random.default_rng``)."""
+    script = script or BagCarryingScript()
+    rng = np.random.default_rng(seed)
+    lift = tuple(np.add(script.lift_window, rng.normal(0.0, script.timing_jitter, 2)))
+    carry = tuple(np.add(script.carry_window, rng.normal(0.0, script.timing_jitter, 2)))
+    height = script.lift_height * (1.0 + rng.normal(0.0, script.amplitude_jitter))
+    distance = script.carry_distance * (1.0 + rng.normal(0.0, script.amplitude_jitter))
+    sway_phase = rng.uniform(0.0, 2.0 * np.pi)
+    # Humans do not move along one axis only: some forward lean during the lift and some
+    # drop of the hand as the arm extends during the carry.
+    lean, drop = rng.normal(0.0, 0.01), rng.normal(0.0, 0.01)
+    tremor_freq = rng.uniform(8.0, 12.0, 3)
+    tremor_phase = rng.uniform(0.0, 2.0 * np.pi, 3)
+    motion = ScriptedMotion(
+        script,
+        lift,
+        carry,
+        height,
+        distance,
+        sway_phase,
+        lean,
+        drop,
+        tremor_freq,
+        tremor_phase,
+        shift=np.zeros(3),
+        t_pass=round(50.0 * (carry[0] + carry[1])) / 100.0,
+    )
+    shift = DEMONSTRATED_POINT - motion.hand(motion.t_pass)
+    return dataclasses.replace(motion, shift=shift)
+
+
 def bag_carrying_demonstration(
     seed: int = 0, rate: float = 100.0, script: BagCarryingScript | None = None
 ) -> Demonstration:
-    """Generate one demonstration of the bag-carrying task.
+    """Generate one demonstration of the bag-carrying task, without physics.
 
     Args:
         seed: seed of the variability (``numpy.random.default_rng``).
@@ -77,39 +157,12 @@ def bag_carrying_demonstration(
         The demonstration, hand and EE in the task frame; EE velocities are central finite
         differences of the sampled EE positions, as a recording would give them.
     """
-    script = script or BagCarryingScript()
-    rng = np.random.default_rng(seed)
-    time = np.arange(round(script.duration * rate) + 1) / rate
-    lift = np.add(script.lift_window, rng.normal(0.0, script.timing_jitter, 2))
-    carry = np.add(script.carry_window, rng.normal(0.0, script.timing_jitter, 2))
-    height = script.lift_height * (1.0 + rng.normal(0.0, script.amplitude_jitter))
-    distance = script.carry_distance * (1.0 + rng.normal(0.0, script.amplitude_jitter))
-    sway_phase = rng.uniform(0.0, 2.0 * np.pi)
-    # Humans do not move along one axis only: some forward lean during the lift and some
-    # drop of the hand as the arm extends during the carry.
-    lean, drop = rng.normal(0.0, 0.01), rng.normal(0.0, 0.01)
-
-    def hand_path(t: np.ndarray) -> np.ndarray:
-        s_lift, s_carry = _min_jerk(t, *lift), _min_jerk(t, *carry)
-        sway = script.sway * np.sin(np.pi * s_carry + sway_phase) * np.sin(np.pi * s_carry)
-        return np.asarray(script.start) + np.stack(
-            [lean * s_lift + sway, distance * s_carry, height * s_lift + drop * s_carry], axis=-1
-        )
-
-    tremor_freq = rng.uniform(8.0, 12.0, 3)
-    tremor_phase = rng.uniform(0.0, 2.0 * np.pi, 3)
-    hand = hand_path(time) + script.tremor * np.sin(
-        2.0 * np.pi * tremor_freq * time[:, None] + tremor_phase
-    )
-    x = hand_path(time - script.ee_lag) + np.asarray(script.ee_offset)
-
-    # Pass exactly through the paper's demonstrated point, at the middle of the carry.
-    k = int(np.argmin(np.abs(time - 0.5 * (carry[0] + carry[1]))))
-    shift = DEMONSTRATED_POINT - hand[k]
-    hand, x = hand + shift, x + shift
+    motion = scripted_motion(seed, script)
+    time = np.arange(round(motion.script.duration * rate) + 1) / rate
+    x = motion.ee(time)
     xd = np.gradient(x, time, axis=0)
     meta = f"wam_mic.demos.synthetic.bag_carrying_demonstration(seed={seed}, rate={rate})"
-    return Demonstration(time=time, hand=hand, x=x, xd=xd, meta=meta)
+    return Demonstration(time=time, hand=motion.hand(time), x=x, xd=xd, meta=meta)
 
 
 def main(argv: list[str] | None = None) -> None:
