@@ -149,3 +149,14 @@ def test_bad_penalties_are_errors_not_nan(Q, R, error, match):
 def test_diagonal_closed_form_rejects_non_positive_penalties():
     with pytest.raises(NotSPDError, match="r: every diagonal"):
         lqr_gains_diagonal(np.ones(3), np.ones(3), np.array([1.0, 0.0, 1.0]))
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_general_solution_equals_scipy_over_wide_scales(seed):
+    """The Hamiltonian-subspace solver against scipy's Schur method, Q and R over 10 decades."""
+    rng = np.random.default_rng(100 + seed)
+    Q = _random_spd(rng, 6) * 10.0 ** rng.uniform(-3, 7)
+    R = _random_spd(rng, 3) * 10.0 ** rng.uniform(-2, 4)
+    K_P, K_V = lqr_gains(Q, R)
+    K_P_ref, K_V_ref, _ = _scipy_gains(Q, R)
+    assert _rel_err(np.hstack([K_P, K_V]), np.hstack([K_P_ref, K_V_ref])) < 1e-8

@@ -24,6 +24,19 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=int, help="override the scenario's seed")
 
     commands.add_parser("list", help="list the bundled scenarios")
+
+    demos = commands.add_parser("demos", help="demonstrations")
+    demo_commands = demos.add_subparsers(dest="demos_command", required=True, metavar="ACTION")
+    record = demo_commands.add_parser(
+        "record", help="record kinesthetic demonstrations of the bag transport in MuJoCo"
+    )
+    record.add_argument(
+        "--out", type=Path, default=None, help="folder (default: the bundled scenarios/data)"
+    )
+    record.add_argument(
+        "--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4], help="one demonstration each"
+    )
+    record.add_argument("--prefix", default="transport_demo", help="file name prefix")
     return parser
 
 
@@ -67,11 +80,22 @@ def _list(_args) -> int:
     return EXIT_OK
 
 
+def _demos(args) -> int:
+    from wam_mic.experiments.scenario import SCENARIO_DIR
+    from wam_mic.sim.teaching import record_demonstration
+
+    out_dir = args.out or SCENARIO_DIR / "data"
+    for seed in args.seeds:
+        path = record_demonstration(seed).save(out_dir / f"{args.prefix}_{seed}.npz")
+        print(f"recorded seed {seed}: {path}")
+    return EXIT_OK
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit code (0 success, 2 bad input)."""
     args = _parser().parse_args(argv)
     try:
-        return {"run": _run, "list": _list}[args.command](args)
+        return {"run": _run, "list": _list, "demos": _demos}[args.command](args)
     except InputError as exc:
         print(f"wam-mic: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -79,7 +103,13 @@ def main(argv: list[str] | None = None) -> int:
 
 def entry_point() -> None:
     """The console script: exit with :func:`main`'s code."""
-    sys.exit(main())
+    try:
+        code = main()
+        sys.stdout.flush()
+    except BrokenPipeError:  # output piped into e.g. `head`, which stopped reading
+        sys.stdout = None
+        code = EXIT_OK
+    sys.exit(code)
 
 
 if __name__ == "__main__":

@@ -51,19 +51,28 @@ def gain_peaks(log: TickLog) -> dict:
 
 
 def perturbation_responses(log: TickLog, pulses, settle: float = 0.5) -> list[dict]:
-    """For each pulse, the largest tracking error ``|x - x_des|`` per axis while it acts and
-    for ``settle`` seconds after, [m]."""
+    """For each pulse, how far it pushed the EE off its desired state, per axis, [m].
+
+    The deviation is the change of the tracking error ``x - x_des`` from its value at the
+    pulse's onset, largest while the pulse acts and for ``settle`` seconds after: what the
+    push did, without the tracking error (or an earlier push's remains) already there.
+    """
     out = []
+    error = log.x - log.command.x_des
     for pulse in pulses:
         pulse: ForcePulse
         window = (log.time >= pulse.start) & (log.time <= pulse.start + pulse.duration + settle)
-        error = np.abs(log.x[window] - log.command.x_des[window])
+        if np.any(window):
+            onset = error[np.argmax(window)]
+            deviation = np.abs(error[window] - onset).max(axis=0)
+        else:  # the pulse starts after the run
+            deviation = np.zeros(3)
         out.append(
             {
                 "start_s": float(pulse.start),
                 "duration_s": float(pulse.duration),
                 "force_N": [float(f) for f in pulse.force],
-                "max_deviation_m": _per_axis(error.max(axis=0) if len(error) else np.zeros(3)),
+                "max_deviation_m": _per_axis(deviation),
             }
         )
     return out

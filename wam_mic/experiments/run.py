@@ -135,7 +135,11 @@ def run(
         from wam_mic.sim.wam import WamRunConfig, simulate_wam
 
         scene = build_scene(
-            SceneConfig(timestep=scenario.plant.dt, bag_mass=scenario.plant.bag_mass)
+            SceneConfig(
+                timestep=scenario.plant.dt,
+                bag_mass=scenario.plant.bag_mass,
+                human_holds_bag=scenario.plant.human_holds_bag,
+            )
         )
         log = simulate_wam(
             policy,

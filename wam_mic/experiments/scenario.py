@@ -40,6 +40,9 @@ class PlantConfig:
     (``F = Lambda u + mu``); ``"impedance"`` applies ``F = u`` directly."""
     bag_mass: float = 0.3
     """WAM only: mass of the carried bag, [kg]."""
+    human_holds_bag: bool = True
+    """WAM only: whether the human's hand holds the bag's other handle; ``false`` lets the
+    hand move freely (to probe the robot away from the demonstrations)."""
 
 
 @dataclass(frozen=True)

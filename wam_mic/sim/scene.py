@@ -126,6 +126,10 @@ class SceneConfig:
     table_near_edge: float = 0.12
     """x2 [m] of the table's edge towards the start of the carry: clear of the bag at home
     (x2 = 0) and during the lift (x2 = -0.2), so the bag only passes over it once lifted."""
+    human_holds_bag: bool = True
+    """Whether the human's hand holds the bag's other handle (its ``connect`` equality is
+    active). When not, the robot carries the whole bag and the hand moves freely: for probing
+    the robot with the hand away from the demonstrations (Sec. IV-C)."""
     human: bool = True
     """Add the posed human body around the hand (visual only); the hand is always there."""
     human_standoff: float = 0.33
@@ -478,6 +482,7 @@ def build_scene(config: SceneConfig | None = None) -> Scene:
         name="human_grip",
         site1=hand.find("site", "hand_grip"),
         site2=root.find("site", "human_handle"),
+        active="true" if config.human_holds_bag else "false",
         solref=list(config.coupling_solref),
         solimp=list(config.coupling_solimp),
     )

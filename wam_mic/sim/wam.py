@@ -32,8 +32,9 @@ class WamRunConfig:
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     """Orientation, posture and limit gains (its ``mode`` and ``payload_force`` are set here)."""
     compensate_bag: bool = True
-    """Feed forward half the bag's weight at the EE (the bag hangs midway between the robot's
-    and the human's handles, so each carries half of it at rest)."""
+    """Feed forward the bag's weight share at the EE: half of it when the human holds the other
+    handle (the bag hangs midway between the handles, so each carries half at rest), all of it
+    otherwise."""
 
 
 def simulate_wam(
@@ -80,7 +81,8 @@ def simulate_wam(
 
     payload = np.zeros(3)
     if config.compensate_bag:
-        payload = -0.5 * scene.bag_mass * model.opt.gravity
+        share = 0.5 if scene.config.human_holds_bag else 1.0
+        payload = -share * scene.bag_mass * model.opt.gravity
     controller = ImpedanceController(
         robot.tau_max,
         robot.q_min,
