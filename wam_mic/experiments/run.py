@@ -174,7 +174,13 @@ def _summary(scenario, seed, log, reference, demos, policy, points, pulses, wall
         "gains": metrics.gain_peaks(log),
         "perturbations": metrics.perturbation_responses(log, pulses),
         "uncertainty": {"points": probes},
-        "max_abs_torque_Nm": None if log.tau is None else float(np.max(np.abs(log.tau))),
+        "torques": None
+        if log.tau is None
+        else {
+            "max_abs_Nm": [float(v) for v in np.max(np.abs(log.tau), axis=0)],
+            "limit_Nm": [float(v) for v in log.tau_max],
+            "saturated_fraction": float(np.mean(log.saturated)),
+        },
         "wall_time_s": wall_time,
         "simulated_time_s": simulated,
         "real_time_factor": simulated / wall_time if wall_time > 0 else None,

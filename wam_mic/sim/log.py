@@ -37,6 +37,8 @@ class TickLog:
     """WAM only: applied joint torques after saturation, shape (N, 7), [N m]."""
     tau_max: np.ndarray | None = None
     """WAM only: actuator torque limits, shape (7,), [N m]."""
+    saturated: np.ndarray | None = None
+    """WAM only: whether the controller's torque demand was clipped at a limit, shape (N,)."""
     bag_pose: np.ndarray | None = None
     """WAM only: the bag's free-joint pose, position (task frame) then quaternion (w, x, y,
     z), shape (N, 7), [m, -]."""

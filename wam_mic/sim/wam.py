@@ -103,6 +103,7 @@ def simulate_wam(
     log_q, log_qd, log_tau = (np.empty((n_ticks, 7)) for _ in range(3))
     log_x, log_xd, log_u = (np.empty((n_ticks, 3)) for _ in range(3))
     log_bag = np.empty((n_ticks, 7))
+    log_saturated = np.zeros(n_ticks, dtype=bool)
     bag = slice(scene.bag_qpos_adr, scene.bag_qpos_adr + 7)
     commands: list[ImpedanceCommand] = []
     report_every = max(1, n_ticks // 100)
@@ -119,6 +120,7 @@ def simulate_wam(
         log_q[n], log_qd[n], log_tau[n] = q, qd, out.tau
         log_x[n], log_xd[n], log_u[n] = state.x, state.xd, out.u
         log_bag[n] = data.qpos[bag]
+        log_saturated[n] = out.saturated
         commands.append(command)
         mujoco.mj_step(model, data)
         if progress is not None and n % report_every == 0:
@@ -137,5 +139,6 @@ def simulate_wam(
         qd=log_qd,
         tau=log_tau,
         tau_max=robot.tau_max.copy(),
+        saturated=log_saturated,
         bag_pose=log_bag - np.r_[scene.task_frame_origin, np.zeros(4)],
     )
