@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from tqdm import tqdm
+
 from wam_mic.errors import InputError
 
 EXIT_OK, EXIT_BAD_INPUT = 0, 2
@@ -45,7 +47,13 @@ def _run(args) -> int:
 
     scenario = load_scenario(args.scenario)
     out_dir = args.out or Path("runs") / scenario.name
-    result = run(scenario, seed=args.seed)
+    # tqdm's delay keeps runs shorter than a second free of a bar.
+    with tqdm(total=100, desc=scenario.name, unit="%", delay=1.0, leave=False, disable=None) as bar:
+
+        def progress(fraction: float) -> None:
+            bar.update(round(100 * fraction) - bar.n)
+
+        result = run(scenario, seed=args.seed, progress=progress)
     write_outputs(result, out_dir)
     s = result.summary
     print(
@@ -66,6 +74,18 @@ def _run(args) -> int:
             for axis in ("x1", "x2", "x3")
         )
     )
+    for i, pulse in enumerate(s["perturbations"]):
+        dev = pulse["max_deviation_m"]
+        print(
+            f"  perturbation {i + 1} at {pulse['start_s']:.2f} s: max deviation "
+            + ", ".join(f"{axis} {1e3 * dev[axis]:.1f} mm" for axis in ("x1", "x2", "x3"))
+        )
+    for policy, points in s["uncertainty"]["points"].items():
+        print(
+            f"  {policy} x2 stiffness at "
+            + ", ".join(f"{p['name']} {p['stiffness']['x2']:.3g}" for p in points)
+            + " N/m"
+        )
     print(f"  wrote {out_dir / 'summary.json'}")
     return EXIT_OK
 
