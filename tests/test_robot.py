@@ -6,9 +6,9 @@ import mujoco
 import numpy as np
 import pytest
 
+from wam_mic import assets as assets_module
 from wam_mic.errors import InputError
 from wam_mic.robot import RobotState, WamModel, read_mjcf_limits, task_inertia, wam_xml_path
-from wam_mic.robot import wam as wam_module
 
 N_CONFIGS = 100
 TOL = 1e-8
@@ -260,7 +260,7 @@ class TestAssetLookup:
         assert wam_xml_path() == repo_root / "assets" / "barrett_wam" / "wam.xml"
 
     def test_env_var_when_package_is_installed_elsewhere(self, monkeypatch, tmp_path, repo_root):
-        monkeypatch.setattr(wam_module, "__file__", str(tmp_path / "a" / "b" / "wam.py"))
+        monkeypatch.setattr(assets_module, "__file__", str(tmp_path / "a" / "assets.py"))
         monkeypatch.setenv("WAM_MIC_ASSETS", str(repo_root / "assets"))
         assert wam_xml_path() == repo_root / "assets" / "barrett_wam" / "wam.xml"
         monkeypatch.delenv("WAM_MIC_ASSETS")

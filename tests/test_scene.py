@@ -6,13 +6,13 @@ import mujoco
 import numpy as np
 import pytest
 
+from wam_mic.assets import wam_xml_path
 from wam_mic.demos.synthetic import bag_carrying_demonstration
 from wam_mic.errors import InputError
 from wam_mic.sim.scene import (
     SHOULDER_OFFSET,
     SceneConfig,
     build_scene,
-    default_wam_xml,
 )
 
 GRAVITY = 9.81
@@ -61,7 +61,7 @@ def test_timestep_is_configurable():
 
 
 def test_wam_limits_and_actuators_equal_those_of_wam_xml(scene):
-    alone = mujoco.MjModel.from_xml_path(str(default_wam_xml()))
+    alone = mujoco.MjModel.from_xml_path(str(wam_xml_path()))
     composed = scene.model
     for i in range(1, 8):
         j_alone, j_scene = alone.joint(f"joint{i}"), composed.joint(scene.wam_name(f"joint{i}"))

@@ -1,14 +1,13 @@
 """The robot layer: Barrett WAM kinematics and dynamics on Pinocchio (its only importer)."""
 
+from wam_mic.assets import ASSETS_ENV, wam_xml_path
 from wam_mic.robot.wam import (
-    ASSETS_ENV,
     N_JOINTS,
     MjcfLimits,
     RobotState,
     WamModel,
     read_mjcf_limits,
     task_inertia,
-    wam_xml_path,
 )
 
 __all__ = [

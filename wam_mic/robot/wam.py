@@ -14,8 +14,6 @@ expressed in its axes (which are the base axes). The end effector is the tool fl
 
 from __future__ import annotations
 
-import os
-import sysconfig
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from wam_mic._validate import finite_array
+from wam_mic.assets import wam_xml_path
 from wam_mic.errors import InputError
 
 N_JOINTS = 7
@@ -32,35 +31,8 @@ N_JOINTS = 7
 EE_SITE = "ee_site"
 SHOULDER_SITE = "shoulder_site"
 HOME_KEY = "home"
-ASSETS_ENV = "WAM_MIC_ASSETS"
-"""Environment variable naming an ``assets`` directory that holds ``barrett_wam/wam.xml``."""
-
-_WAM_XML = Path("barrett_wam") / "wam.xml"
 _LOWER = np.tril_indices(N_JOINTS, -1)
 _SINGULAR_RTOL = 1e-12  # eigenvalue ratio of J M^-1 J^T below which Lambda is not computed
-
-
-def wam_xml_path() -> Path:
-    """Path of the WAM's MJCF file ``assets/barrett_wam/wam.xml``.
-
-    Looked up, in order: the repository's ``assets/`` beside the ``wam_mic`` package (a source
-    checkout or an editable install); the directory named by ``$WAM_MIC_ASSETS``; and
-    ``<data prefix>/share/wam_mic/assets`` (where a non-editable install would place the assets
-    if the project ships them as setuptools data files).
-
-    Raises:
-        FileNotFoundError: none of these holds ``barrett_wam/wam.xml``; the message lists
-            the places looked in.
-    """
-    candidates = [Path(__file__).resolve().parents[2] / "assets"]
-    if os.environ.get(ASSETS_ENV):
-        candidates.append(Path(os.environ[ASSETS_ENV]).expanduser())
-    candidates.append(Path(sysconfig.get_path("data")) / "share" / "wam_mic" / "assets")
-    for assets in candidates:
-        if (assets / _WAM_XML).is_file():
-            return assets / _WAM_XML
-    looked = ", ".join(str(assets / _WAM_XML) for assets in candidates)
-    raise FileNotFoundError(f"WAM asset not found; looked in: {looked} (set ${ASSETS_ENV})")
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,7 @@ if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
 import mujoco
 from dm_control import mjcf
 
+from wam_mic.assets import wam_xml_path
 from wam_mic.errors import InputError
 
 N_JOINTS = 7
@@ -27,8 +28,6 @@ N_JOINTS = 7
 SHOULDER_OFFSET = 0.346
 """Height [m] of the WAM's DH frame 0 (the task frame) above its base mounting face."""
 
-ASSETS_ENV = "WAM_MIC_ASSETS"
-"""Environment variable naming an ``assets`` directory that holds ``barrett_wam/wam.xml``."""
 
 BAG = "bag"
 HAND = "hand"
@@ -42,23 +41,6 @@ CAMERAS = ("side", "front", "ee")
 # furniture has both bits and collides with both.
 _BAG_BITS = 2
 _FURNITURE_BITS = 3
-
-
-def default_wam_xml() -> Path:
-    """Path of ``assets/barrett_wam/wam.xml``: beside the package, else under ``$WAM_MIC_ASSETS``.
-
-    Raises:
-        FileNotFoundError: neither place holds the file; the message lists both.
-    """
-    candidates = [Path(__file__).resolve().parents[2] / "assets"]
-    if os.environ.get(ASSETS_ENV):
-        candidates.append(Path(os.environ[ASSETS_ENV]).expanduser())
-    for assets in candidates:
-        path = assets / "barrett_wam" / "wam.xml"
-        if path.is_file():
-            return path
-    looked = ", ".join(str(a / "barrett_wam" / "wam.xml") for a in candidates)
-    raise FileNotFoundError(f"wam.xml not found; looked in: {looked}")
 
 
 def human_description_dir() -> Path:
@@ -436,7 +418,7 @@ def build_scene(config: SceneConfig | None = None) -> Scene:
         InputError: the WAM's MJCF lacks one of the names this module relies on.
     """
     config = config or SceneConfig()
-    wam_path = Path(config.wam_xml) if config.wam_xml is not None else default_wam_xml()
+    wam_path = Path(config.wam_xml) if config.wam_xml is not None else wam_xml_path()
     wam = mjcf.from_path(str(wam_path))
     home_qpos = _home_qpos(wam)
     # The WAM's keyframe covers its 7 joints only; the scene's own "home" replaces it.

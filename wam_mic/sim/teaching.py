@@ -17,12 +17,13 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from wam_mic.control.impedance import ControllerConfig, ControlMode, ImpedanceController
+from wam_mic.control.impedance import ControllerConfig, ControlMode
 from wam_mic.demos.format import Demonstration
 from wam_mic.demos.synthetic import BagCarryingScript, scripted_motion
 from wam_mic.policy.command import ImpedanceCommand
 from wam_mic.robot.wam import WamModel
 from wam_mic.sim.scene import Scene, SceneConfig, build_scene
+from wam_mic.sim.wam import arm_controller, start_at
 
 
 @dataclass(frozen=True)
@@ -70,9 +71,7 @@ def record_demonstration(
     guide = motion.ee(time)
     guide_velocity = np.gradient(guide, dt, axis=0)
 
-    R_ref = robot.ee_rotation(robot.q_home)
-    q0 = robot.inverse_kinematics(guide[0], R_ref, q_init=robot.q_home)
-    scene.reset(data, qpos=q0)
+    q0, R_ref = start_at(scene, data, robot, guide[0])
     # The robot itself commands no Cartesian stiffness: zero gains, gravity compensation only.
     passive = ImpedanceCommand(
         x_des=np.zeros(3),
@@ -82,18 +81,8 @@ def record_demonstration(
         variance=np.ones(6),
         energy=np.ones(3),
     )
-    controller = ImpedanceController(
-        robot.tau_max,
-        robot.q_min,
-        robot.q_max,
-        q_posture=q0,
-        R_ref=R_ref,
-        config=ControllerConfig(
-            mode=ControlMode.IMPEDANCE,
-            K_rot=20.0,
-            D_rot=0.5,
-            payload_force=tuple(-0.5 * scene.bag_mass * model.opt.gravity),
-        ),
+    controller = arm_controller(
+        scene, robot, q0, R_ref, ControllerConfig(mode=ControlMode.IMPEDANCE, K_rot=20.0, D_rot=0.5)
     )
     samples = range(0, n_ticks, every)
     rec_x, rec_xd = np.empty((len(samples), 3)), np.empty((len(samples), 3))

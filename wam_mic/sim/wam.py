@@ -7,6 +7,7 @@ force in MuJoCo, and ``mj_step``. Every tick is logged into a :class:`TickLog`.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -35,6 +36,44 @@ class WamRunConfig:
     """Feed forward the bag's weight share at the EE: half of it when the human holds the other
     handle (the bag hangs midway between the handles, so each carries half at rest), all of it
     otherwise."""
+
+
+def start_at(
+    scene: Scene, data: mujoco.MjData, robot: WamModel, x
+) -> tuple[np.ndarray, np.ndarray]:
+    """Reset ``data`` with the flange at ``x`` (3,) [m, task frame], at rest, in the ``home``
+    keyframe's orientation (inverse kinematics from ``home``); return that ``q`` (7,) and
+    orientation (3, 3)."""
+    R_ref = robot.ee_rotation(robot.q_home)
+    q0 = robot.inverse_kinematics(x, R_ref, q_init=robot.q_home)
+    scene.reset(data, qpos=q0)
+    return q0, R_ref
+
+
+def arm_controller(
+    scene: Scene,
+    robot: WamModel,
+    q_posture: np.ndarray,
+    R_ref: np.ndarray,
+    config: ControllerConfig,
+    *,
+    compensate_bag: bool = True,
+) -> ImpedanceController:
+    """The impedance controller of this arm in this scene: its limits, its posture and
+    orientation to hold, and (``compensate_bag``) the bag's weight share fed forward: half
+    of it while the human holds the other handle, all of it otherwise."""
+    payload = np.zeros(3)
+    if compensate_bag:
+        share = 0.5 if scene.config.human_holds_bag else 1.0
+        payload = -share * scene.bag_mass * scene.model.opt.gravity
+    return ImpedanceController(
+        robot.tau_max,
+        robot.q_min,
+        robot.q_max,
+        q_posture=q_posture,
+        R_ref=R_ref,
+        config=dataclasses.replace(config, payload_force=tuple(payload)),
+    )
 
 
 def simulate_wam(
@@ -75,27 +114,14 @@ def simulate_wam(
     n_ticks = len(time)
 
     first = policy(hand(0.0))
-    R_ref = robot.ee_rotation(robot.q_home)
-    q0 = robot.inverse_kinematics(first.x_des, R_ref, q_init=robot.q_home)
-    scene.reset(data, qpos=q0)
-
-    payload = np.zeros(3)
-    if config.compensate_bag:
-        share = 0.5 if scene.config.human_holds_bag else 1.0
-        payload = -share * scene.bag_mass * model.opt.gravity
-    controller = ImpedanceController(
-        robot.tau_max,
-        robot.q_min,
-        robot.q_max,
-        q_posture=q0,
-        R_ref=R_ref,
-        config=ControllerConfig(
-            **{
-                **config.controller.__dict__,
-                "mode": config.mode,
-                "payload_force": tuple(payload),
-            }
-        ),
+    q0, R_ref = start_at(scene, data, robot, first.x_des)
+    controller = arm_controller(
+        scene,
+        robot,
+        q0,
+        R_ref,
+        dataclasses.replace(config.controller, mode=config.mode),
+        compensate_bag=config.compensate_bag,
     )
 
     f_ext = pulse_forces(tuple(perturbations), time)
