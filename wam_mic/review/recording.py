@@ -1,0 +1,482 @@
+"""The Rerun recording of a run: scene, robot motion, impedance and errors on the ``sim_time`` axis.
+
+Entity paths (task-frame quantities live under ``world/task``, whose transform is the task
+frame's origin in the world, so they are logged in task coordinates [m]):
+
+==========================================  ====================================================
+``world``                                   world frame, z up (MuJoCo's)
+``world/bodies/<body>``                     WAM runs: a body's pose (Transform3D); static for
+                                            the pedestal and table, per logged tick for the
+                                            links, the bag, the hand and the human
+``world/bodies/<body>/<geom>``              the body's visible geoms (groups 0-2) as boxes,
+                                            capsules, cylinders, spheres, meshes, in its frame
+``world/task``                              the task frame (the WAM's shoulder), with its axes
+``world/task/ee/actual``                    EE position (point), per logged tick
+``world/task/ee/desired``                   the policy's ``x_des`` (point), per logged tick
+``world/task/hand``                         the human hand, the policy's input (point)
+``world/task/paths/{actual,desired,hand}``  the whole run's paths (static line strips)
+``world/task/demonstrations/demo<i>/{ee,hand}``  demonstrated paths (static line strips)
+``world/task/probes``                       the uncertainty probe points p1, p2, ... (static)
+``world/task/ee/stiffness``                 stiffness ellipsoid at the EE (see below)
+``world/task/ee/perturbation``              the external force (arrow) while it acts
+``plots/energy``                            ``diag(E)`` [m^2/s^2], series x1, x2, x3
+``plots/stiffness``, ``plots/damping``      ``diag(K_P)`` [N/m], ``diag(K_V)`` [N s/m]
+``plots/variance/{position,velocity}``      GP variance of ``x_des`` [m^2], ``xd_des`` [m^2/s^2]
+``plots/tracking_error/{position,velocity}``  ``x - x_des`` [m], ``xd - xd_des`` [m/s]
+``plots/perturbation_force``                ``f_ext`` [N], when the scenario perturbs
+``plots/joint_torque``                      WAM runs: ``tau`` [N m], joint1..joint7
+``plots/joint_torque_ratio``                WAM runs: ``tau / tau_max`` [-]: +-1 is the limit
+``video/side``                              with a video: the MuJoCo "side" camera's frames
+``run/summary``                             ``summary.json`` (static text)
+==========================================  ====================================================
+
+**Stiffness ellipsoid.** The symmetric part of ``K_P`` is diagonalised,
+``K_P = V diag(k) V^T``; the ellipsoid's axes are the eigenvectors ``V`` and its half-axes
+``STIFFNESS_SCALE * k`` (1 mm per N/m): long where the robot resists a displacement, flat
+where it yields. (The compliance ellipsoid, half-axes ``1/k``, would be metres long far from
+the data, where ``k`` is 0.1 N/m.)
+
+**Logged ticks.** Every ``1/rate`` seconds (nearest tick), plus the first and last tick, the
+tick of each per-axis maximum of ``diag(K_P)`` and ``diag(K_V)`` (so the recording's peaks
+are exactly ``summary.json``'s ``gains``), and each perturbation's first and last active tick
+and the first tick after it (so the arrow appears and disappears when the force does).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import uuid
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+from scipy.spatial.transform import Rotation
+
+from wam_mic.errors import InputError
+from wam_mic.review import geometry
+
+TIMELINE = "sim_time"
+"""The recording's timeline: simulated time from the run's first tick, a duration [s]."""
+DEFAULT_RATE = 100.0
+"""Logged ticks per simulated second [Hz]."""
+STIFFNESS_SCALE = 1e-3
+"""Half-axis of the stiffness ellipsoid per unit of stiffness [m per N/m]."""
+FORCE_SCALE = 5e-3
+"""Length of the perturbation arrow per unit of force [m per N]: 50 N is 0.25 m."""
+
+WORLD = "world"
+BODIES = "world/bodies"
+TASK = "world/task"
+EE_ACTUAL = "world/task/ee/actual"
+EE_DESIRED = "world/task/ee/desired"
+HAND = "world/task/hand"
+PATHS = "world/task/paths"
+DEMONSTRATIONS = "world/task/demonstrations"
+PROBES = "world/task/probes"
+STIFFNESS_ELLIPSOID = "world/task/ee/stiffness"
+PERTURBATION = "world/task/ee/perturbation"
+ENERGY = "plots/energy"
+STIFFNESS = "plots/stiffness"
+DAMPING = "plots/damping"
+VARIANCE_POSITION = "plots/variance/position"
+VARIANCE_VELOCITY = "plots/variance/velocity"
+ERROR_POSITION = "plots/tracking_error/position"
+ERROR_VELOCITY = "plots/tracking_error/velocity"
+PERTURBATION_FORCE = "plots/perturbation_force"
+JOINT_TORQUE = "plots/joint_torque"
+JOINT_TORQUE_RATIO = "plots/joint_torque_ratio"
+VIDEO = "video/side"
+SUMMARY = "run/summary"
+
+AXES = ("x1", "x2", "x3")
+AXIS_COLORS = ((214, 39, 40), (44, 160, 44), (31, 119, 180))
+"""x1, x2, x3: red, green, blue, as Rerun draws a frame's axes; the figures use the same."""
+JOINT_COLORS = (
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+    (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+)
+COLOR_ACTUAL = (40, 170, 60)
+"""The reproduced EE, green as in the paper's Fig. 3."""
+COLOR_DESIRED = (255, 140, 0)
+COLOR_HAND = (140, 60, 200)
+"""The human hand, purple as in Fig. 3."""
+COLOR_DEMO = (30, 30, 30)
+"""Demonstrated paths, black as in Fig. 3."""
+COLOR_STIFFNESS = (255, 140, 0, 200)
+COLOR_FORCE = (230, 20, 20)
+
+
+def logged_ticks(log, rate: float = DEFAULT_RATE) -> np.ndarray:
+    """Indices of the ticks the recording logs, sorted, unique (see the module docstring).
+
+    Args:
+        log: the run's :class:`~wam_mic.sim.log.TickLog`.
+        rate: samples per simulated second [Hz].
+
+    Raises:
+        InputError: ``rate`` is not a positive finite number.
+    """
+    if not isinstance(rate, (int, float)) or not math.isfinite(rate) or rate <= 0.0:
+        raise InputError(f"rate: expected a positive number of samples per second, got {rate!r}")
+    time = log.time
+    n = len(time)
+    samples = np.arange(time[0], time[-1], 1.0 / rate)
+    after = np.clip(np.searchsorted(time, samples), 1, n - 1)
+    nearest = np.where(samples - time[after - 1] <= time[after] - samples, after - 1, after)
+    k_P = np.diagonal(log.command.K_P, axis1=1, axis2=2)
+    k_V = np.diagonal(log.command.K_V, axis1=1, axis2=2)
+    active = np.any(log.f_ext != 0.0, axis=1)
+    edges = np.flatnonzero(np.diff(active.astype(np.int8)))
+    extra = [
+        [0, n - 1],
+        np.argmax(k_P, axis=0),
+        np.argmax(k_V, axis=0),
+        edges,
+        edges + 1,  # on: the first active tick; off: the first tick after the pulse
+        np.flatnonzero(active[:1]),
+    ]
+    return np.unique(np.concatenate([nearest, *[np.asarray(e, dtype=int) for e in extra]]))
+
+
+def _scene(result):
+    """The run's MuJoCo scene, rebuilt as the runner built it, or ``None`` for unit-mass runs."""
+    if result.log.q is None:
+        return None
+    import dataclasses
+
+    from wam_mic.sim.scene import SceneConfig, build_scene
+
+    # The runner passes the plant's settings that SceneConfig shares by name (bag_mass,
+    # human_holds_bag, ...) and dt as the timestep; mirror that rather than a fixed list.
+    plant = result.scenario.plant
+    shared = {f.name for f in dataclasses.fields(SceneConfig)}
+    settings = {k: v for k, v in dataclasses.asdict(plant).items() if k in shared}
+    return build_scene(SceneConfig(**settings, timestep=plant.dt))
+
+
+def _eye(result, scene) -> tuple[np.ndarray, np.ndarray]:
+    """Viewpoint (eye, target) of the 3-D view in world coordinates [m]."""
+    if scene is not None:
+        import mujoco
+
+        # The scene's "side" review camera, looking at the point of its ray nearest the
+        # model's centre of interest.
+        data = mujoco.MjData(scene.model)
+        scene.reset(data)  # runs mj_forward, which places the cameras (mj_camlight)
+        camera = scene.model.camera("side").id
+        eye = data.cam_xpos[camera].copy()
+        forward = -data.cam_xmat[camera].reshape(3, 3)[:, 2]
+        target = eye + forward * float(np.dot(scene.model.stat.center - eye, forward))
+        return eye, target
+    # Unit mass: from the robot's right (-x2), a little above, framing the EE's path.
+    path = result.log.x
+    target = 0.5 * (path.min(axis=0) + path.max(axis=0))
+    span = max(float(np.ptp(path, axis=0).max()), 0.3)
+    return target + span * np.array([0.6, -2.2, 1.0]), target
+
+
+def blueprint(result, *, video: bool = False) -> rrb.Blueprint:
+    """The layout the recording opens on: the 3-D scene beside the gain and error plots.
+
+    Args:
+        result: the run (a :class:`~wam_mic.experiments.run.RunResult`).
+        video: add a view of the "side" camera's video under the 3-D view.
+    """
+    return _blueprint(result, _scene(result), video=video)
+
+
+def _blueprint(result, scene, *, video: bool) -> rrb.Blueprint:
+    eye, target = _eye(result, scene)
+    scene_view = rrb.Spatial3DView(
+        origin=WORLD,
+        name="Scene",
+        eye_controls=rrb.EyeControls3D(position=eye, look_target=target, eye_up=[0.0, 0.0, 1.0]),
+    )
+    left = rrb.Vertical(scene_view, rrb.Spatial2DView(origin=VIDEO, name="Side camera"))
+    if not video:
+        left = scene_view
+    details = [
+        rrb.TimeSeriesView(origin=ERROR_POSITION, name="Position error x - x_des [m]"),
+        rrb.TimeSeriesView(origin=ERROR_VELOCITY, name="Velocity error xd - xd_des [m/s]"),
+        rrb.TimeSeriesView(origin=VARIANCE_POSITION, name="GP variance of x_des [m²]"),
+        rrb.TimeSeriesView(origin=VARIANCE_VELOCITY, name="GP variance of xd_des [m²/s²]"),
+    ]
+    if np.any(result.log.f_ext != 0.0):
+        details.append(rrb.TimeSeriesView(origin=PERTURBATION_FORCE, name="Perturbation [N]"))
+    if result.log.tau is not None:
+        details.append(rrb.TimeSeriesView(origin=JOINT_TORQUE_RATIO, name="Torque / limit [-]"))
+        details.append(rrb.TimeSeriesView(origin=JOINT_TORQUE, name="Joint torque [N m]"))
+    plots = rrb.Vertical(
+        rrb.TimeSeriesView(origin=ENERGY, name="Energy diag(E) [m²/s²]"),
+        rrb.TimeSeriesView(origin=STIFFNESS, name="Stiffness diag(K_P) [N/m]"),
+        rrb.TimeSeriesView(origin=DAMPING, name="Damping diag(K_V) [N s/m]"),
+        rrb.Tabs(*details),
+    )
+    return rrb.Blueprint(
+        rrb.Horizontal(left, plots, column_shares=[3, 2]),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(timeline=TIMELINE, state="collapsed"),
+    )
+
+
+def log_run(
+    result, recording: rr.RecordingStream, *, rate: float = DEFAULT_RATE, scene=None
+) -> np.ndarray:
+    """Log ``result`` into ``recording``; return the logged tick indices.
+
+    Args:
+        result: the run (a :class:`~wam_mic.experiments.run.RunResult`).
+        recording: where to log (a file, a viewer, memory).
+        rate: samples per simulated second [Hz] of everything that changes.
+        scene: the run's :class:`~wam_mic.sim.scene.Scene` if already built (WAM runs);
+            rebuilt from the scenario otherwise.
+    """
+    log = result.log
+    ticks = logged_ticks(log, rate)
+    index = [rr.TimeColumn(TIMELINE, duration=log.time[ticks] - log.time[0])]
+    if scene is None:
+        scene = _scene(result)
+    origin = np.zeros(3) if scene is None else np.asarray(scene.task_frame_origin)
+
+    recording.send_recording_name(f"{result.scenario.name} (seed {result.seed})")
+    recording.log(WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    recording.log(TASK, rr.Transform3D(translation=origin), rr.TransformAxes3D(0.15), static=True)
+    if scene is not None:
+        _log_bodies(recording, scene, log, ticks, index)
+    _log_task_space(recording, result, ticks, index)
+    _log_series(recording, log, ticks, index)
+    recording.log(
+        SUMMARY,
+        rr.TextDocument(
+            "```json\n" + json.dumps(result.summary, indent=2, default=_jsonable) + "\n```",
+            media_type=rr.MediaType.MARKDOWN,
+        ),
+        static=True,
+    )
+    return ticks
+
+
+def _log_bodies(recording, scene, log, ticks, index) -> None:
+    """Static geoms per body, static poses of fixed bodies, per-tick poses of moving ones."""
+    import mujoco
+
+    model = scene.model
+    data = mujoco.MjData(model)
+    scene.reset(data)
+    geoms = geometry.visible_geoms(model)
+    drawn = sorted({g.body_id for g in geoms})
+    for g in geoms:
+        path = f"{BODIES}/{geometry.body_entity(model, g.body_id)}/{g.path}"
+        recording.log(path, g.pose, g.shape, static=True)
+
+    moving = geometry.moving_bodies(model)
+    for b in drawn:
+        if not moving[b]:
+            recording.log(f"{BODIES}/{geometry.body_entity(model, b)}", _pose(data, b), static=True)
+    moving_drawn = [b for b in drawn if moving[b]]
+
+    # Replay the logged state through the kinematics: joints from log.q, the bag's free joint
+    # from log.bag_pose (task -> world), the hand and the posed human from the logged hand.
+    bag = slice(scene.bag_qpos_adr, scene.bag_qpos_adr + 7)
+    offset = np.r_[scene.task_frame_origin, np.zeros(4)]
+    translation = np.empty((len(moving_drawn), len(ticks), 3))
+    quaternion = np.empty((len(moving_drawn), len(ticks), 4))
+    for k, n in enumerate(ticks):
+        data.qpos[scene.qpos_adr] = log.q[n]
+        if log.bag_pose is not None:
+            data.qpos[bag] = log.bag_pose[n] + offset
+        scene.set_hand(data, log.hand[n])
+        mujoco.mj_kinematics(model, data)
+        translation[:, k] = data.xpos[moving_drawn]
+        quaternion[:, k] = data.xquat[moving_drawn][:, [1, 2, 3, 0]]  # MuJoCo wxyz -> xyzw
+    for i, b in enumerate(moving_drawn):
+        recording.send_columns(
+            f"{BODIES}/{geometry.body_entity(model, b)}",
+            indexes=index,
+            columns=rr.Transform3D.columns(translation=translation[i], quaternion=quaternion[i]),
+        )
+
+
+def _pose(data, body: int) -> rr.Transform3D:
+    w, x, y, z = data.xquat[body]
+    return rr.Transform3D(translation=data.xpos[body], quaternion=[x, y, z, w])
+
+
+def stiffness_ellipsoids(K_P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Half-axes and orientations of the stiffness ellipsoids of a batch of ``K_P``.
+
+    Args:
+        K_P: stiffness matrices, shape (M, 3, 3) [N/m].
+
+    Returns:
+        ``half_sizes`` (M, 3) [m], ``STIFFNESS_SCALE`` times the eigenvalues of the symmetric
+        part of ``K_P``, and ``quaternions`` (M, 4), (x, y, z, w), rotating the ellipsoid's
+        axes onto the eigenvectors.
+    """
+    K_P = np.asarray(K_P, dtype=float)
+    stiffness, axes = np.linalg.eigh(0.5 * (K_P + np.swapaxes(K_P, 1, 2)))
+    # eigh may return a left-handed basis; flipping one eigenvector keeps it an eigenvector.
+    axes[..., 2] *= np.sign(np.linalg.det(axes))[:, None]
+    return STIFFNESS_SCALE * np.clip(stiffness, 0.0, None), Rotation.from_matrix(axes).as_quat()
+
+
+def _log_task_space(recording, result, ticks, index) -> None:
+    log = result.log
+    command = log.command
+    for path, positions, color, radius, label in (
+        (EE_ACTUAL, log.x, COLOR_ACTUAL, 0.015, "EE"),
+        (EE_DESIRED, command.x_des, COLOR_DESIRED, 0.012, "x_des"),
+        (HAND, log.hand, COLOR_HAND, 0.015, "hand"),
+    ):
+        recording.log(
+            path,
+            rr.Points3D.from_fields(colors=[color], radii=[radius], labels=[label]),
+            static=True,
+        )
+        recording.send_columns(
+            path, indexes=index, columns=rr.Points3D.columns(positions=positions[ticks])
+        )
+    for name, positions, color in (
+        ("actual", log.x, COLOR_ACTUAL),
+        ("desired", command.x_des, COLOR_DESIRED),
+        ("hand", log.hand, COLOR_HAND),
+    ):
+        recording.log(
+            f"{PATHS}/{name}",
+            rr.LineStrips3D([positions[ticks]], colors=[color], radii=[0.002]),
+            static=True,
+        )
+    for i, demo in enumerate(result.demonstrations):
+        for name, positions, color in (("ee", demo.x, COLOR_DEMO), ("hand", demo.hand, COLOR_HAND)):
+            recording.log(
+                f"{DEMONSTRATIONS}/demo{i}/{name}",
+                rr.LineStrips3D([positions], colors=[(*color, 110)], radii=[0.0015]),
+                static=True,
+            )
+    points = np.asarray(result.probe_points)
+    if len(points):
+        recording.log(
+            PROBES,
+            rr.Points3D(
+                points,
+                labels=[f"p{i + 1}" for i in range(len(points))],
+                colors=[(120, 120, 120)],
+                radii=[0.01],
+            ),
+            static=True,
+        )
+
+    half_sizes, quaternions = stiffness_ellipsoids(command.K_P[ticks])
+    recording.log(
+        STIFFNESS_ELLIPSOID,
+        rr.Ellipsoids3D.from_fields(
+            colors=[COLOR_STIFFNESS], fill_mode=rr.components.FillMode.MajorWireframe
+        ),
+        static=True,
+    )
+    recording.send_columns(
+        STIFFNESS_ELLIPSOID,
+        indexes=index,
+        columns=rr.Ellipsoids3D.columns(
+            centers=log.x[ticks], half_sizes=half_sizes, quaternions=quaternions
+        ),
+    )
+
+    force = log.f_ext[ticks]
+    active = np.any(force != 0.0, axis=1)
+    if np.any(active):
+        recording.log(
+            PERTURBATION, rr.Arrows3D.from_fields(colors=[COLOR_FORCE], radii=[0.006]), static=True
+        )
+        # One arrow on the ticks the force acts, an empty batch (no arrow) on the others.
+        recording.send_columns(
+            PERTURBATION,
+            indexes=index,
+            columns=rr.Arrows3D.columns(
+                origins=log.x[ticks][active], vectors=FORCE_SCALE * force[active]
+            ).partition(active.astype(np.int64)),
+        )
+
+
+def _series(recording, path, index, values, names, colors) -> None:
+    recording.log(path, rr.SeriesLines(names=list(names), colors=list(colors)), static=True)
+    recording.send_columns(path, indexes=index, columns=rr.Scalars.columns(scalars=values))
+
+
+def _log_series(recording, log, ticks, index) -> None:
+    command = log.command[ticks]
+    axes = (AXES, AXIS_COLORS)
+    _series(recording, ENERGY, index, command.energy, *axes)
+    _series(recording, STIFFNESS, index, np.diagonal(command.K_P, axis1=1, axis2=2), *axes)
+    _series(recording, DAMPING, index, np.diagonal(command.K_V, axis1=1, axis2=2), *axes)
+    _series(recording, VARIANCE_POSITION, index, command.variance[:, :3], *axes)
+    _series(recording, VARIANCE_VELOCITY, index, command.variance[:, 3:], *axes)
+    _series(recording, ERROR_POSITION, index, log.x[ticks] - command.x_des, *axes)
+    _series(recording, ERROR_VELOCITY, index, log.xd[ticks] - command.xd_des, *axes)
+    if np.any(log.f_ext != 0.0):
+        _series(recording, PERTURBATION_FORCE, index, log.f_ext[ticks], *axes)
+    if log.tau is not None:
+        joints = [f"joint{j + 1}" for j in range(log.tau.shape[1])]
+        tau = log.tau[ticks]
+        _series(recording, JOINT_TORQUE, index, tau, joints, JOINT_COLORS)
+        _series(recording, JOINT_TORQUE_RATIO, index, tau / log.tau_max, joints, JOINT_COLORS)
+
+
+def _jsonable(value):
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return str(value)
+
+
+def new_recording(result) -> rr.RecordingStream:
+    """A fresh recording stream for ``result``, not connected to any sink yet."""
+    return rr.RecordingStream(
+        "wam_mic", recording_id=uuid.uuid4(), send_properties=True, default_enabled=True
+    )
+
+
+def write_recording(
+    result, path: str | os.PathLike, *, rate: float = DEFAULT_RATE, video=None
+) -> Path:
+    """Write the run's recording to ``path`` (an ``.rrd`` file; folders created); return it.
+
+    The file is written beside ``path`` and renamed into place once complete, so a reader
+    never sees half a recording. No viewer is started and nothing goes over the network.
+
+    Args:
+        result: the run (a :class:`~wam_mic.experiments.run.RunResult`).
+        path: the ``.rrd`` file to write.
+        rate: samples per simulated second [Hz] (see :func:`logged_ticks`).
+        video: a :class:`~wam_mic.review.video.Video` of the run to log under ``video/side``.
+
+    Raises:
+        InputError: ``rate`` is not a positive finite number.
+    """
+    path = Path(path)
+    logged_ticks(result.log, rate)  # check the rate before creating anything
+    path.parent.mkdir(parents=True, exist_ok=True)
+    scene = _scene(result)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    recording = new_recording(result)
+    try:
+        recording.save(tmp, default_blueprint=_blueprint(result, scene, video=video is not None))
+        log_run(result, recording, rate=rate, scene=scene)
+        if video is not None:
+            video.log(recording, VIDEO)
+        recording.flush()
+        recording.disconnect()  # closes the file sink and writes the footer
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
