@@ -9,10 +9,11 @@ import pytest
 from wam_mic.cli import main
 
 
-def test_run_transport_writes_a_summary(tmp_path, capsys):
-    assert main(["run", "transport", "--out", str(tmp_path / "out"), "--seed", "3"]) == 0
+def test_run_writes_a_summary(tmp_path, capsys):
+    out = str(tmp_path / "out")
+    assert main(["run", "transport_unit_mass", "--out", out, "--seed", "3"]) == 0
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
-    assert summary["scenario"] == "transport" and summary["seed"] == 3
+    assert summary["scenario"] == "transport_unit_mass" and summary["seed"] == 3
     assert summary["parameters"]["policy"]["lambda_R"] == 0.1
     assert set(summary["tracking"]["rms_position_m"]) == {"x1", "x2", "x3", "norm"}
     assert summary["tracking"]["rms_position_m"]["norm"] <= 5e-3
@@ -25,7 +26,9 @@ def test_run_transport_writes_a_summary(tmp_path, capsys):
 
 def test_list_names_the_bundled_scenarios(capsys):
     assert main(["list"]) == 0
-    assert "transport" in capsys.readouterr().out
+    listed = capsys.readouterr().out
+    for name in ("transport", "perturbation", "uncertainty", "gmm_comparison"):
+        assert name in listed
 
 
 @pytest.mark.parametrize(
