@@ -136,10 +136,11 @@ def _care_hamiltonian(A, B, Q, R) -> np.ndarray:
     """Stabilising solution of the continuous algebraic Riccati equation.
 
     From the stable invariant subspace ``[U1; U2]`` of the Hamiltonian
-    ``H = [[A, -B R^-1 B'], [-Q, -A']]``, ``P = U2 U1^-1``, by one 12x12 eigendecomposition:
-    about five times faster than ``scipy.linalg.solve_continuous_are`` (a Schur method) on
-    this small system. Where the eigenvectors are ill-conditioned, the Riccati residual
-    shows it and the Schur method is used instead.
+    ``H = [[A, -B R^-1 B'], [-Q, -A']]``, ``P = U2 U1^-1``, by one 12x12 eigendecomposition,
+    which is cheaper than ``scipy.linalg.solve_continuous_are`` (an ordered Schur method) on
+    this small system (``python -m wam_mic.experiments.benchmark`` measures both). Where the
+    eigenvectors are ill-conditioned, the Riccati residual shows it and the Schur method is
+    used instead.
     """
     n = A.shape[0]
     G = B @ np.linalg.solve(R, B.T)
