@@ -128,3 +128,17 @@ def test_bad_input(demo):
         UncertaintyAwarePolicy(mean="median")
     with pytest.raises(InputError, match="input dimension 3"):
         UncertaintyAwarePolicy().fit(hand, x, xd)(np.zeros(4))
+
+
+def test_the_maths_imports_without_mujoco_or_pinocchio():
+    """The learning, gains and policy layers work on plain arrays (the architecture's rule)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, wam_mic, wam_mic.experiments.scenario; "
+        "assert wam_mic.GaussianProcess and wam_mic.lqr_gains and wam_mic.UncertaintyAwarePolicy; "
+        "bad = [m for m in ('mujoco', 'pinocchio', 'dm_control') if m in sys.modules]; "
+        "assert not bad, bad"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
