@@ -24,3 +24,31 @@ def scenario_run():
         return cache[name]
 
     return get
+
+
+@pytest.fixture(scope="session")
+def short_run():
+    """Run a bundled scenario once per session, optionally cut short or on the other plant.
+
+    ``short_run("transport", duration=1.0)`` runs 1 s of the WAM transport;
+    ``short_run("perturbation", plant="pointmass")`` the whole scenario on the unit mass.
+    """
+    import dataclasses
+
+    from wam_mic.experiments import load_scenario, run
+
+    cache = {}
+
+    def get(name: str, *, duration: float | None = None, plant: str | None = None):
+        key = (name, duration, plant)
+        if key not in cache:
+            scenario = load_scenario(name)
+            changes = {}
+            if duration is not None:
+                changes["duration"] = duration
+            if plant is not None:
+                changes["plant"] = dataclasses.replace(scenario.plant, kind=plant)
+            cache[key] = run(dataclasses.replace(scenario, **changes))
+        return cache[key]
+
+    return get

@@ -146,8 +146,9 @@ def logged_ticks(log, rate: float = DEFAULT_RATE) -> np.ndarray:
     return np.unique(np.concatenate([nearest, *[np.asarray(e, dtype=int) for e in extra]]))
 
 
-def _scene(result):
-    """The run's MuJoCo scene, rebuilt as the runner built it, or ``None`` for unit-mass runs."""
+def run_scene(result):
+    """The run's MuJoCo :class:`~wam_mic.sim.scene.Scene`, rebuilt as the runner built it, or
+    ``None`` for a unit-mass run (no robot)."""
     if result.log.q is None:
         return None
     import dataclasses
@@ -183,17 +184,16 @@ def _eye(result, scene) -> tuple[np.ndarray, np.ndarray]:
     return target + span * np.array([0.6, -2.2, 1.0]), target
 
 
-def blueprint(result, *, video: bool = False) -> rrb.Blueprint:
+def blueprint(result, *, video: bool = False, scene=None) -> rrb.Blueprint:
     """The layout the recording opens on: the 3-D scene beside the gain and error plots.
 
     Args:
         result: the run (a :class:`~wam_mic.experiments.run.RunResult`).
         video: add a view of the "side" camera's video under the 3-D view.
+        scene: the run's scene if already built (see :func:`run_scene`).
     """
-    return _blueprint(result, _scene(result), video=video)
-
-
-def _blueprint(result, scene, *, video: bool) -> rrb.Blueprint:
+    if scene is None:
+        scene = run_scene(result)
     eye, target = _eye(result, scene)
     scene_view = rrb.Spatial3DView(
         origin=WORLD,
@@ -244,7 +244,7 @@ def log_run(
     ticks = logged_ticks(log, rate)
     index = [rr.TimeColumn(TIMELINE, duration=log.time[ticks] - log.time[0])]
     if scene is None:
-        scene = _scene(result)
+        scene = run_scene(result)
     origin = np.zeros(3) if scene is None else np.asarray(scene.task_frame_origin)
 
     recording.send_recording_name(f"{result.scenario.name} (seed {result.seed})")
@@ -466,11 +466,13 @@ def write_recording(
     path = Path(path)
     logged_ticks(result.log, rate)  # check the rate before creating anything
     path.parent.mkdir(parents=True, exist_ok=True)
-    scene = _scene(result)
+    scene = run_scene(result)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     recording = new_recording(result)
     try:
-        recording.save(tmp, default_blueprint=_blueprint(result, scene, video=video is not None))
+        recording.save(
+            tmp, default_blueprint=blueprint(result, video=video is not None, scene=scene)
+        )
         log_run(result, recording, rate=rate, scene=scene)
         if video is not None:
             video.log(recording, VIDEO)

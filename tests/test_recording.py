@@ -1,0 +1,345 @@
+"""The Rerun recording, read back with Rerun's tools: `rerun rrd verify` and its dataframe API."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+import rerun as rr
+import rerun.chunk as rc
+
+from wam_mic.errors import InputError
+from wam_mic.review import geometry, recording
+from wam_mic.review.viewer import rerun_executable, viewer_environment
+
+
+def _write(result, tmp_path_factory, name: str) -> Path:
+    return recording.write_recording(result, tmp_path_factory.mktemp("rec") / f"{name}.rrd")
+
+
+@pytest.fixture(scope="module")
+def unit_mass(short_run, tmp_path_factory):
+    """The unit-mass transport, whole (0.6 s of wall time), and its recording."""
+    result = short_run("transport_unit_mass")
+    return result, _write(result, tmp_path_factory, "unit_mass")
+
+
+@pytest.fixture(scope="module")
+def wam(short_run, tmp_path_factory):
+    """1 s of the WAM transport, and its recording."""
+    result = short_run("transport", duration=1.0)
+    return result, _write(result, tmp_path_factory, "wam")
+
+
+def _store(path: Path) -> rc.ChunkStore:
+    return rc.RrdReader(path).stream().collect()
+
+
+def _entities(store: rc.ChunkStore) -> set[str]:
+    return {column.entity_path for column in store.schema().component_columns()}
+
+
+def _series(store: rc.ChunkStore, entity: str, component: str) -> tuple[np.ndarray, np.ndarray]:
+    """(sim_time [s], values (rows, ...)) of one component, through the dataframe API."""
+    table = store.reader(index=recording.TIMELINE, contents=entity).to_arrow_table()
+    values = table.column(f"{entity}:{component}").to_pylist()
+    keep = [i for i, v in enumerate(values) if v is not None]
+    time = table.column(recording.TIMELINE).cast("int64").to_numpy()[keep] * 1e-9
+    return time, np.array([values[i] for i in keep], dtype=float)
+
+
+def test_rrd_verify_accepts_both_recordings(unit_mass, wam):
+    for _, path in (unit_mass, wam):
+        done = subprocess.run(
+            [str(rerun_executable()), "rrd", "verify", str(path)],
+            env=viewer_environment(),
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert done.returncode == 0, done.stderr
+        assert "verified without error" in done.stdout + done.stderr
+
+
+def test_the_file_holds_a_recording_and_its_blueprint(unit_mass):
+    reader = rc.RrdReader(unit_mass[1])
+    assert len(reader.recordings()) == 1
+    assert len(reader.blueprints()) == 1
+
+
+def test_unit_mass_entities(unit_mass):
+    entities = _entities(_store(unit_mass[1]))
+    expected = {
+        recording.EE_ACTUAL,
+        recording.EE_DESIRED,
+        recording.HAND,
+        recording.STIFFNESS_ELLIPSOID,
+        recording.ENERGY,
+        recording.STIFFNESS,
+        recording.DAMPING,
+        recording.VARIANCE_POSITION,
+        recording.VARIANCE_VELOCITY,
+        recording.ERROR_POSITION,
+        recording.ERROR_VELOCITY,
+        recording.PROBES,
+        recording.SUMMARY,
+        f"{recording.PATHS}/actual",
+        f"{recording.PATHS}/desired",
+        f"{recording.PATHS}/hand",
+        f"{recording.DEMONSTRATIONS}/demo0/ee",
+    }
+    assert expected <= {e.lstrip("/") for e in entities}
+    # No robot in a unit-mass run, no torques, and no force: the scenario does not perturb.
+    assert not any(e.startswith(f"/{recording.BODIES}") for e in entities)
+    assert f"/{recording.JOINT_TORQUE}" not in entities
+    assert f"/{recording.PERTURBATION}" not in entities
+
+
+def test_time_range_covers_the_run(unit_mass):
+    result, path = unit_mass
+    time, _ = _series(_store(path), f"/{recording.ENERGY}", "Scalars:scalars")
+    duration = result.log.time[-1] - result.log.time[0]
+    assert time[0] == pytest.approx(0.0, abs=1e-9)
+    assert time[-1] == pytest.approx(duration, abs=1e-9)
+    # 100 Hz by default: one sample per 10 ms, plus a few exact extremes.
+    assert len(time) >= round(100 * duration)
+    assert np.all(np.diff(time) > 0.0)
+
+
+def test_logged_gains_peak_exactly_at_the_summary(unit_mass):
+    result, path = unit_mass
+    store = _store(path)
+    gains = result.summary["gains"]
+    _, k_P = _series(store, f"/{recording.STIFFNESS}", "Scalars:scalars")
+    _, k_V = _series(store, f"/{recording.DAMPING}", "Scalars:scalars")
+    for i, axis in enumerate(recording.AXES):
+        assert k_P[:, i].max() == pytest.approx(gains["max_stiffness"][axis], rel=1e-12)
+        assert k_V[:, i].max() == pytest.approx(gains["max_damping"][axis], rel=1e-12)
+
+
+def test_logged_series_are_the_log_at_the_logged_ticks(unit_mass):
+    result, path = unit_mass
+    log = result.log
+    store = _store(path)
+    ticks = recording.logged_ticks(log)
+    time, energy = _series(store, f"/{recording.ENERGY}", "Scalars:scalars")
+    np.testing.assert_allclose(time, log.time[ticks] - log.time[0], atol=1e-9)
+    np.testing.assert_allclose(energy, log.command.energy[ticks], rtol=1e-12)
+    _, error = _series(store, f"/{recording.ERROR_POSITION}", "Scalars:scalars")
+    np.testing.assert_allclose(error, log.x[ticks] - log.command.x_des[ticks], rtol=1e-12)
+    _, ee = _series(store, f"/{recording.EE_ACTUAL}", "Points3D:positions")
+    np.testing.assert_allclose(ee.reshape(-1, 3), log.x[ticks], rtol=1e-6)  # float32 in Rerun
+
+
+def test_logged_ticks_include_the_grid_the_peaks_and_the_pulse_edges(short_run):
+    result = short_run("perturbation", plant="pointmass")
+    log = result.log
+    ticks = recording.logged_ticks(log, rate=50.0)
+    assert ticks[0] == 0 and ticks[-1] == len(log) - 1
+    assert set(round(t / log.time[1]) for t in np.arange(0.0, 1.0, 0.02)) <= set(ticks)
+    k_P = np.diagonal(log.command.K_P, axis1=1, axis2=2)
+    assert set(np.argmax(k_P, axis=0)) <= set(ticks)
+    active = np.any(log.f_ext != 0.0, axis=1)
+    on = np.flatnonzero(np.diff(active.astype(int)) == 1) + 1
+    off = np.flatnonzero(np.diff(active.astype(int)) == -1) + 1
+    assert len(on) == len(off) == len(result.scenario.perturbations)
+    # Each pulse's first and last active tick and the first tick after it.
+    assert set(on) | set(off - 1) | set(off) <= set(ticks)
+
+
+@pytest.mark.parametrize("rate", [0.0, -1.0, float("nan"), float("inf"), "100"])
+def test_a_bad_rate_is_refused(unit_mass, tmp_path, rate):
+    with pytest.raises(InputError, match="rate"):
+        recording.write_recording(unit_mass[0], tmp_path / "bad.rrd", rate=rate)
+    assert not list(tmp_path.iterdir())
+
+
+def test_the_rate_sets_the_sampling(unit_mass, tmp_path):
+    result, _ = unit_mass
+    path = recording.write_recording(result, tmp_path / "sparse.rrd", rate=10.0)
+    time, _ = _series(_store(path), f"/{recording.ENERGY}", "Scalars:scalars")
+    duration = result.log.time[-1] - result.log.time[0]
+    assert round(10 * duration) <= len(time) <= round(10 * duration) + 12
+
+
+def test_stiffness_ellipsoid_axes_are_the_eigenvectors():
+    rng = np.random.default_rng(0)
+    A = rng.normal(size=(20, 3, 3))
+    K_P = A @ np.swapaxes(A, 1, 2) + 0.1 * np.eye(3)
+    half_sizes, quaternions = recording.stiffness_ellipsoids(K_P)
+    from scipy.spatial.transform import Rotation
+
+    V = Rotation.from_quat(quaternions).as_matrix()
+    rebuilt = V @ (half_sizes[:, :, None] / recording.STIFFNESS_SCALE * np.swapaxes(V, 1, 2))
+    np.testing.assert_allclose(rebuilt, K_P, atol=1e-9)
+
+
+def test_recorded_ellipsoid_matches_the_stiffness(unit_mass):
+    result, path = unit_mass
+    ticks = recording.logged_ticks(result.log)
+    _, half = _series(_store(path), f"/{recording.STIFFNESS_ELLIPSOID}", "Ellipsoids3D:half_sizes")
+    k_P = np.linalg.eigvalsh(result.log.command.K_P[ticks])
+    np.testing.assert_allclose(
+        np.sort(half.reshape(-1, 3), axis=1), recording.STIFFNESS_SCALE * k_P, rtol=1e-5
+    )
+
+
+def test_wam_recording_has_the_robot_scene_and_torques(wam):
+    _, path = wam
+    entities = {e.lstrip("/") for e in _entities(_store(path))}
+    bodies = {e.split("/")[2] for e in entities if e.startswith(recording.BODIES + "/")}
+    links = {f"wam_link{i}" for i in range(1, 8)}
+    assert links | {"wam_base", "pedestal", "table", "bag", "hand", "world"} <= bodies
+    assert any(b.startswith("human_") for b in bodies)
+    assert {recording.JOINT_TORQUE, recording.JOINT_TORQUE_RATIO} <= entities
+    # Each link carries at least one geom of its own, logged in the link's frame.
+    for link in links:
+        assert any(e.startswith(f"{recording.BODIES}/{link}/") for e in entities)
+
+
+def test_wam_body_poses_replay_the_log(wam):
+    result, path = wam
+    log = result.log
+    store = _store(path)
+    ticks = recording.logged_ticks(log)
+    _, bag = _series(store, f"/{recording.BODIES}/bag", "Transform3D:translation")
+    origin = recording.run_scene(result).task_frame_origin
+    np.testing.assert_allclose(bag.reshape(-1, 3), log.bag_pose[ticks, :3] + origin, atol=1e-6)
+    # The flange's site is fixed in link7: its logged pose puts it where the log's x says.
+    _, p_link7 = _series(store, f"/{recording.BODIES}/wam_link7", "Transform3D:translation")
+    _, q_link7 = _series(store, f"/{recording.BODIES}/wam_link7", "Transform3D:quaternion")
+    scene = recording.run_scene(result)
+    site = scene.model.site_pos[scene.ee_site_id]
+    from scipy.spatial.transform import Rotation
+
+    p_ee = p_link7.reshape(-1, 3) + Rotation.from_quat(q_link7.reshape(-1, 4)).apply(site)
+    np.testing.assert_allclose(p_ee - origin, log.x[ticks], atol=1e-5)
+
+
+def test_wam_torque_ratio_stays_within_the_limits(wam):
+    result, path = wam
+    _, ratio = _series(_store(path), f"/{recording.JOINT_TORQUE_RATIO}", "Scalars:scalars")
+    _, tau = _series(_store(path), f"/{recording.JOINT_TORQUE}", "Scalars:scalars")
+    assert ratio.shape[1] == 7
+    assert np.all(np.abs(ratio) <= 1.0 + 1e-9)
+    np.testing.assert_allclose(ratio * result.log.tau_max, tau, rtol=1e-12)
+
+
+def test_perturbation_arrow_appears_only_while_the_force_acts(short_run, tmp_path):
+    result = short_run("perturbation", plant="pointmass")
+    path = recording.write_recording(result, tmp_path / "pert.rrd")
+    table = (
+        _store(path)
+        .reader(index=recording.TIMELINE, contents=f"/{recording.PERTURBATION}")
+        .to_arrow_table()
+    )
+    vectors = table.column(f"/{recording.PERTURBATION}:Arrows3D:vectors").to_pylist()
+    time = table.column(recording.TIMELINE).cast("int64").to_numpy() * 1e-9
+    shown = np.array([bool(v) for v in vectors])
+    force = result.log.f_ext[recording.logged_ticks(result.log)]
+    np.testing.assert_array_equal(shown, np.any(force != 0.0, axis=1))
+    arrows = np.array([v[0] for v in vectors if v])
+    f = next(p.force for p in result.scenario.perturbations)
+    np.testing.assert_allclose(arrows, recording.FORCE_SCALE * np.tile(f, (len(arrows), 1)))
+    starts = [p.start for p in result.scenario.perturbations]
+    assert time[shown].min() == pytest.approx(min(starts), abs=1e-3)
+
+
+def test_recording_uses_no_viewer_and_leaves_no_temporary_file(unit_mass, tmp_path):
+    # A recording is a plain file write: it must work with viewers and network disabled.
+    code = (
+        "import pickle, sys; from wam_mic.review import write_recording;"
+        "write_recording(pickle.load(open(sys.argv[1], 'rb')), sys.argv[2])"
+    )
+    import pickle
+
+    blob = tmp_path / "result.pkl"
+    blob.write_bytes(pickle.dumps(unit_mass[0]))
+    out = tmp_path / "sub" / "run.rrd"
+    env = viewer_environment()
+    env["RERUN"] = "on"
+    done = subprocess.run(
+        [sys.executable, "-c", code, str(blob), str(out)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 0, done.stderr
+    assert sorted(p.name for p in out.parent.iterdir()) == ["run.rrd"]
+
+
+_MJCF = """
+<mujoco>
+  <asset>
+    <texture name="t" type="2d" builtin="checker" rgb1="1 0 0" rgb2="0 0 1" width="8" height="8"/>
+    <material name="checker" texture="t"/>
+    <material name="green" rgba="0 1 0 1"/>
+    <mesh name="tet" vertex="0 0 0  1 0 0  0 1 0  0 0 1"/>
+  </asset>
+  <worldbody>
+    <geom name="floor" type="plane" size="2 3 0.1" material="checker"/>
+    <body name="ns/link" pos="0 0 1">
+      <joint type="hinge"/>
+      <geom type="box" size="0.1 0.2 0.3" material="green"/>
+      <geom name="own" type="sphere" size="0.1" rgba="1 0 0 1" material="green"/>
+      <geom type="capsule" size="0.05 0.2"/>
+      <geom type="cylinder" size="0.05 0.2"/>
+      <geom type="ellipsoid" size="0.1 0.2 0.3"/>
+      <geom type="mesh" mesh="tet"/>
+      <geom type="box" size="0.1 0.1 0.1" group="3"/>
+      <geom type="box" size="0.1 0.1 0.1" rgba="1 1 1 0"/>
+      <body name="child"><geom type="sphere" size="0.01"/></body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def test_geoms_become_rerun_archetypes():
+    model = mujoco.MjModel.from_xml_string(_MJCF)
+    geoms = geometry.visible_geoms(model)
+    kinds = [type(g.shape) for g in geoms]
+    assert kinds == [
+        rr.Mesh3D,  # the plane
+        rr.Boxes3D,
+        rr.Ellipsoids3D,
+        rr.Capsules3D,
+        rr.Cylinders3D,
+        rr.Ellipsoids3D,
+        rr.Mesh3D,
+        rr.Ellipsoids3D,  # the child's sphere
+    ], "the group-3 and the transparent box are not drawn"
+    assert [g.path for g in geoms][:3] == ["floor", "geom1", "own"]
+    assert geometry.body_entity(model, 1) == "ns_link"
+    np.testing.assert_array_equal(geometry.moving_bodies(model), [False, True, True])
+
+
+def test_geom_colours_follow_mujoco():
+    model = mujoco.MjModel.from_xml_string(_MJCF)
+    np.testing.assert_allclose(geometry.geom_rgba(model, 1), [0, 1, 0, 1])  # material's
+    np.testing.assert_allclose(geometry.geom_rgba(model, 2), [1, 0, 0, 1])  # own rgba wins
+    # A red and blue checker is, on average, half red and half blue.
+    np.testing.assert_allclose(geometry.geom_rgba(model, 0), [0.5, 0.0, 0.5, 1.0], atol=0.01)
+
+
+def test_capsule_is_centred_as_in_mujoco():
+    model = mujoco.MjModel.from_xml_string(_MJCF)
+    capsule = next(g for g in geometry.visible_geoms(model) if isinstance(g.shape, rr.Capsules3D))
+    lengths = capsule.shape.lengths.as_arrow_array().to_pylist()
+    translations = capsule.shape.translations.as_arrow_array().to_pylist()
+    assert lengths == pytest.approx([0.4])
+    assert translations[0] == pytest.approx([0.0, 0.0, -0.2])
+
+
+def test_vertex_normals_point_outwards():
+    vertices = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=float)
+    faces = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    normals = geometry.vertex_normals(vertices, faces)
+    np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0)
+    centroid = vertices.mean(axis=0)
+    assert np.all(np.sum(normals * (vertices - centroid), axis=1) > 0.0)

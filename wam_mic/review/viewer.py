@@ -1,0 +1,347 @@
+"""Rerun viewers for recordings: native, served to a browser, or fed live; offline by default.
+
+Every viewer process started here gets :func:`viewer_environment`: Rerun's usage analytics
+are off for it (Rerun reads that switch only from its config file,
+``$XDG_CONFIG_HOME/rerun/analytics.json``, or skips analytics when ``CI`` is set; the
+environment points ``XDG_CONFIG_HOME`` at a private folder whose config says "disabled", so
+the user's own Rerun config is neither read nor changed). Writing a recording
+(:func:`wam_mic.review.write_recording`) starts no viewer and opens no socket.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.error
+import urllib.parse
+import urllib.request
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from wam_mic.errors import InputError
+from wam_mic.review.recording import (
+    DEFAULT_RATE,
+    VIDEO,
+    blueprint,
+    log_run,
+    new_recording,
+    run_scene,
+)
+
+LOOPBACK = "127.0.0.1"
+
+
+def rerun_executable() -> Path:
+    """The ``rerun`` binary shipped by rerun-sdk (its ``rerun_cli`` package), else on ``PATH``.
+
+    The packaged binary is preferred over ``PATH``, where a wrapper script (pyenv's shim,
+    ``rerun_cli``'s launcher) may stand in front of it.
+
+    Raises:
+        FileNotFoundError: neither exists.
+    """
+    try:
+        import rerun_cli
+
+        packaged = Path(rerun_cli.__file__).parent / ("rerun.exe" if os.name == "nt" else "rerun")
+        if packaged.is_file():
+            return packaged
+    except ImportError:
+        pass
+    found = shutil.which("rerun")
+    if found is None:
+        raise FileNotFoundError("no rerun binary: install rerun-sdk (it ships one)")
+    return Path(found)
+
+
+def _offline_config_home() -> Path:
+    """A private ``XDG_CONFIG_HOME`` whose ``rerun/analytics.json`` disables analytics."""
+    user = getattr(os, "getuid", lambda: "user")()
+    home = Path(tempfile.gettempdir()) / f"wam_mic-rerun-config-{user}"
+    config = home / "rerun" / "analytics.json"
+    content = {
+        "analytics_enabled": False,
+        "analytics_id": "wam_mic-offline",
+        "metadata": {},
+        "config_file_path": str(config),
+        "data_dir_path": str(home / "analytics"),
+    }
+    text = json.dumps(content)
+    if not config.is_file() or config.read_text(encoding="utf-8") != text:
+        config.parent.mkdir(parents=True, exist_ok=True)
+        tmp = config.with_name(f"{config.name}.{os.getpid()}.tmp")
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, config)
+    return home
+
+
+def viewer_environment(*, analytics: bool = False) -> dict[str, str]:
+    """The environment for a Rerun process: this one's, with analytics off unless asked.
+
+    Args:
+        analytics: keep Rerun's own choice (the user's config) instead of disabling them.
+    """
+    env = dict(os.environ)
+    if not analytics:
+        env["XDG_CONFIG_HOME"] = str(_offline_config_home())
+    return env
+
+
+def free_port(host: str = LOOPBACK) -> int:
+    """A TCP port free on ``host`` now (the OS's choice; another process may take it later)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.bind((host, 0))
+        return int(probe.getsockname()[1])
+
+
+@dataclass
+class Viewer:
+    """A Rerun process started by this module; a context manager that stops it on exit."""
+
+    process: subprocess.Popen
+    grpc_url: str
+    """Where an SDK sends data: ``rerun+http://HOST:PORT/proxy``."""
+    web_url: str | None = None
+    """The browser address of a served web viewer (``None`` for a native viewer)."""
+    _log: Path | None = field(default=None, repr=False)
+
+    def stderr(self) -> str:
+        """What the process has written to its standard error so far."""
+        if self._log is None or not self._log.is_file():
+            return ""
+        return self._log.read_text(encoding="utf-8", errors="replace")
+
+    def close(self, timeout: float = 10.0) -> None:
+        """Stop the process (terminate, then kill after ``timeout`` [s])."""
+        if self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait(timeout=timeout)
+        if self._log is not None:
+            self._log.unlink(missing_ok=True)
+
+    def __enter__(self) -> Viewer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _start(arguments: list[str], *, detach: bool) -> tuple[subprocess.Popen, Path]:
+    log = Path(tempfile.mkstemp(prefix="wam_mic-rerun-", suffix=".log")[1])
+    with log.open("wb") as stderr:
+        process = subprocess.Popen(
+            [str(rerun_executable()), *arguments],
+            env=viewer_environment(),
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=stderr,
+            start_new_session=detach,
+        )
+    return process, log
+
+
+def _wait_until(ready, viewer: Viewer, timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if viewer.process.poll() is not None:
+            tail = viewer.stderr()[-2000:]
+            viewer.close()
+            raise RuntimeError(f"rerun exited ({viewer.process.returncode}) before {what}: {tail}")
+        if ready():
+            return
+        time.sleep(0.05)
+    viewer.close()
+    raise TimeoutError(f"rerun: no {what} within {timeout} s")
+
+
+def _accepts(host: str, port: int) -> bool:
+    try:
+        with socket.create_connection((host, port), timeout=0.5):
+            return True
+    except OSError:
+        return False
+
+
+def _answers(url: str) -> bool:
+    try:
+        with urllib.request.urlopen(url, timeout=1.0) as response:
+            return response.status == 200
+    except (urllib.error.URLError, OSError):
+        return False
+
+
+def serve(
+    path: str | os.PathLike | None = None,
+    *,
+    bind: str = LOOPBACK,
+    grpc_port: int | None = None,
+    web_port: int | None = None,
+    timeout: float = 30.0,
+    detach: bool = False,
+) -> Viewer:
+    """Serve a recording (or, with ``path=None``, whatever an SDK sends) to web browsers.
+
+    Runs ``rerun [PATH] --serve-web --bind BIND --port G --web-viewer-port W`` and returns
+    once both its gRPC and HTTP servers answer. Open :attr:`Viewer.web_url` in a browser.
+
+    Args:
+        path: an ``.rrd`` file.
+        bind: address to listen on; the loopback interface by default (nothing leaves the
+            machine).
+        grpc_port, web_port: ports of the data and page servers (free ones if ``None``).
+        timeout: how long to wait for the servers [s].
+        detach: start the server in its own session, so it outlives this process.
+
+    Raises:
+        InputError: ``path`` is not a file.
+        RuntimeError, TimeoutError: the server exited or did not answer in time.
+    """
+    arguments = []
+    if path is not None:
+        if not Path(path).is_file():
+            raise InputError(f"{path}: no such recording")
+        arguments.append(str(path))
+    host = LOOPBACK if bind in ("0.0.0.0", "::") else bind
+    grpc_port = grpc_port or free_port(host)
+    web_port = web_port or free_port(host)
+    arguments += ["--serve-web", "--bind", bind, "--port", str(grpc_port)]
+    arguments += ["--web-viewer-port", str(web_port)]
+    process, log = _start(arguments, detach=detach)
+    grpc_url = f"rerun+http://{host}:{grpc_port}/proxy"
+    viewer = Viewer(
+        process,
+        grpc_url,
+        f"http://{host}:{web_port}/?url={urllib.parse.quote(grpc_url, safe='')}",
+        log,
+    )
+    _wait_until(
+        lambda: _accepts(host, grpc_port) and _answers(f"http://{host}:{web_port}/"),
+        viewer,
+        timeout,
+        "web viewer",
+    )
+    return viewer
+
+
+def has_display() -> bool:
+    """Whether a native window can open: not on a Linux machine without X11 or Wayland."""
+    if not sys.platform.startswith("linux"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def spawn_viewer(
+    *,
+    port: int | None = None,
+    web: bool | None = None,
+    memory_limit: str = "75%",
+    timeout: float = 30.0,
+    detach: bool = True,
+) -> Viewer:
+    """Start a viewer that listens for an SDK's data (:func:`stream` feeds it).
+
+    Args:
+        port: the gRPC port to listen on (a free one if ``None``).
+        web: serve a web viewer on the loopback interface instead of opening a native window;
+            by default, when there is no display (:func:`has_display`).
+        memory_limit: the native viewer's memory cap, as Rerun's ``--memory-limit``.
+        timeout: how long to wait for it to listen [s].
+        detach: start it in its own session, so it stays open when this process exits.
+
+    Raises:
+        RuntimeError, TimeoutError: the viewer exited or did not listen in time.
+    """
+    if web is None:
+        web = not has_display()
+    if web:
+        return serve(grpc_port=port, timeout=timeout, detach=detach)
+    port = port or free_port()
+    arguments = ["--port", str(port), "--memory-limit", memory_limit, "--expect-data-soon"]
+    process, log = _start(arguments, detach=detach)
+    viewer = Viewer(process, f"rerun+http://{LOOPBACK}:{port}/proxy", None, log)
+    _wait_until(lambda: _accepts(LOOPBACK, port), viewer, timeout, "viewer listening")
+    return viewer
+
+
+def stream(
+    result,
+    *,
+    rate: float = DEFAULT_RATE,
+    viewer: Viewer | None = None,
+    url: str | None = None,
+    video=None,
+) -> Viewer | None:
+    """Send a run's recording to a viewer (spawned by :func:`spawn_viewer` if none is given).
+
+    The data and layout are those of :func:`~wam_mic.review.write_recording`.
+
+    Args:
+        result: the run (a :class:`~wam_mic.experiments.run.RunResult`).
+        rate: samples per simulated second [Hz].
+        viewer: a viewer from :func:`spawn_viewer` or :func:`serve`.
+        url: a gRPC address to send to instead (``rerun+http://HOST:PORT/proxy``).
+        video: a :class:`~wam_mic.review.video.Video` of the run.
+
+    Returns:
+        The viewer sent to (``None`` when ``url`` was given).
+    """
+    if url is None:
+        viewer = viewer or spawn_viewer()
+        url = viewer.grpc_url
+    scene = run_scene(result)
+    recording = new_recording(result)
+    recording.connect_grpc(
+        url, default_blueprint=blueprint(result, video=video is not None, scene=scene)
+    )
+    log_run(result, recording, rate=rate, scene=scene)
+    if video is not None:
+        video.log(recording, VIDEO)
+    recording.flush(timeout_sec=60.0)
+    recording.disconnect()
+    return viewer
+
+
+def view(path: str | os.PathLike, *, web: bool | None = None, wait: bool = True):
+    """Open a recording in the Rerun viewer (``wam-mic view PATH``).
+
+    Args:
+        path: an ``.rrd`` file.
+        web: serve it to a browser on the loopback interface instead of opening a native
+            window; by default, when there is no display. The address is printed on stderr.
+        wait: block until the viewer exits (Ctrl-C stops a served one).
+
+    Returns:
+        With ``wait``, the viewer's exit code (0 after Ctrl-C on a served viewer); otherwise
+        the running :class:`Viewer`.
+
+    Raises:
+        InputError: ``path`` is not a file.
+    """
+    if not Path(path).is_file():
+        raise InputError(f"{path}: no such recording")
+    if web is None:
+        web = not has_display()
+    if web:
+        viewer = serve(path)
+        print(f"Rerun web viewer: {viewer.web_url}", file=sys.stderr)
+    else:
+        process, log = _start([str(path)], detach=False)
+        viewer = Viewer(process, "", None, log)
+    if not wait:
+        return viewer
+    try:
+        return viewer.process.wait()
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        viewer.close()
