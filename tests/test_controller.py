@@ -22,22 +22,24 @@ def wam():
 @pytest.fixture(scope="module")
 def mj():
     model = mujoco.MjModel.from_xml_path(str(wam_xml_path()))
-    model.dof_damping[:] = 0.0  # the controller does not model joint friction
+    assert np.all(model.dof_damping > 0.0)  # the controller must compensate joint friction
     return model, mujoco.MjData(model)
 
 
 def _controller(wam, mode, **kwargs):
     R_ref = wam.ee_rotation(wam.q_home)
     config = ControllerConfig(mode=mode, **kwargs)
-    return ImpedanceController(wam.tau_max, wam.q_min, wam.q_max, wam.q_home, R_ref, config)
+    return ImpedanceController(
+        wam.tau_max, wam.q_min, wam.q_max, wam.q_home, R_ref, config, joint_damping=wam.damping
+    )
 
 
 def _command(x_des, k_P=50.0, k_V=10.0, xd_des=(0.0, 0.0, 0.0)):
     return ImpedanceCommand(
         x_des=np.asarray(x_des, float),
         xd_des=np.asarray(xd_des, float),
-        K_P=k_P * np.eye(3),
-        K_V=k_V * np.eye(3),
+        K_P=np.diag(np.full(3, k_P)),
+        K_V=np.diag(np.full(3, k_V)),
         variance=np.ones(6),
         energy=np.ones(3),
     )

@@ -323,3 +323,8 @@ def test_inverse_kinematics_reaches_the_target_within_limits(wam, mj):
         np.testing.assert_allclose(data.site_xmat[site].reshape(3, 3), R_home, atol=1e-9)
     with pytest.raises(InputError, match="x_target: no joint solution"):
         wam.inverse_kinematics(np.array([2.0, 0.0, 0.0]), R_home)
+
+
+def test_joint_damping_equals_mujocos(wam, mj):
+    model, _ = mj
+    np.testing.assert_array_equal(wam.damping, model.dof_damping)

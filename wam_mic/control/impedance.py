@@ -9,9 +9,10 @@ The flange orientation is held by a fixed rotational stiffness, the redundant de
 freedom by a posture stiffness in the dynamically consistent null space, and the torques
 saturate at the actuator limits. Two dynamics-compensation modes (:class:`ControlMode`):
 
-- ``UNIT_MASS``: ``tau = J^T Lambda (a - Jdot qd) + h(q, qd)`` with ``a = [u; alpha]``, so the
-  flange accelerates as ``xdd = u``: the paper's unit mass, its assumption 2 ("perfect
-  dynamics compensation"). ``Lambda`` is the 6x6 operational-space inertia.
+- ``UNIT_MASS``: ``tau = J^T Lambda (a - Jdot qd) + h(q, qd) + D qd`` with ``a = [u; alpha]``,
+  so the flange accelerates as ``xdd = u``: the paper's unit mass, its assumption 2 ("perfect
+  dynamics compensation (i.e. inertia, friction, gravity)"). ``Lambda`` is the 6x6
+  operational-space inertia, ``D`` the joints' viscous friction.
 - ``IMPEDANCE``: ``tau = J^T [u; m] + g(q)``: ``u`` is applied as a force [N] on the real
   arm, whose apparent mass is ``Lambda``; gravity alone is compensated.
 
@@ -126,10 +127,19 @@ class ImpedanceController:
         q_posture: posture the null space is pulled towards, shape (7,), [rad].
         R_ref: flange orientation to hold, shape (3, 3).
         config: gains and mode.
+        joint_damping: viscous joint friction ``D``, shape (7,), [N m s/rad], compensated in
+            ``UNIT_MASS`` mode (default: none).
     """
 
     def __init__(
-        self, tau_max, q_min, q_max, q_posture, R_ref, config: ControllerConfig | None = None
+        self,
+        tau_max,
+        q_min,
+        q_max,
+        q_posture,
+        R_ref,
+        config: ControllerConfig | None = None,
+        joint_damping=None,
     ):
         self.config = config or ControllerConfig()
         self.tau_max = np.asarray(tau_max, dtype=float).copy()
@@ -138,6 +148,9 @@ class ImpedanceController:
         self.q_posture = np.asarray(q_posture, dtype=float).copy()
         self.R_ref = np.asarray(R_ref, dtype=float).copy()
         self._payload = np.asarray(self.config.payload_force, dtype=float)
+        self.joint_damping = (
+            np.zeros(N_JOINTS) if joint_damping is None else np.asarray(joint_damping, float)
+        )
         self._eye7 = np.eye(N_JOINTS)
         if np.any(self.tau_max <= 0) or self.tau_max.shape != (N_JOINTS,):
             raise ValueError("tau_max: expected 7 positive torque limits")
@@ -194,7 +207,7 @@ class ImpedanceController:
         if c.mode is ControlMode.UNIT_MASS:
             a = np.concatenate([u, c.K_rot * e_rot - c.D_rot * omega])
             wrench = Lambda @ (a - state.Jdot_qd)
-            bias = state.h
+            bias = state.h + self.joint_damping * qd
         else:
             wrench = np.concatenate([u, c.K_rot * e_rot - c.D_rot * omega])
             bias = state.g

@@ -169,6 +169,9 @@ class WamModel:
         """Joint torque limits (motor ``ctrlrange``), shape (7,), [N m]."""
         self.armature: np.ndarray = _frozen(limits.armature)
         """Reflected rotor inertia per joint, shape (7,), [kg m^2]."""
+        self.damping: np.ndarray = _frozen(model.damping)
+        """Viscous joint friction per joint (MJCF ``damping``, parsed by Pinocchio), shape (7,),
+        [N m s/rad]: MuJoCo applies ``-damping * qd``."""
         self.q_home: np.ndarray = _frozen(model.referenceConfigurations[HOME_KEY])
         """The ``home`` keyframe, shape (7,), [rad]."""
         self.shoulder_offset: np.ndarray = _frozen(limits.shoulder_offset)

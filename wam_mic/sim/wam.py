@@ -73,6 +73,7 @@ def arm_controller(
         q_posture=q_posture,
         R_ref=R_ref,
         config=dataclasses.replace(config, payload_force=tuple(payload)),
+        joint_damping=robot.damping,
     )
 
 
