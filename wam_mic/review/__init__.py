@@ -1,5 +1,6 @@
 """Review a run: its Rerun recording, the paper's figures, an optional video."""
 
+from wam_mic.review.figures import figures_for, make_figure, write_figures
 from wam_mic.review.recording import (
     STIFFNESS_SCALE,
     TIMELINE,
@@ -15,12 +16,15 @@ __all__ = [
     "TIMELINE",
     "Viewer",
     "blueprint",
+    "figures_for",
     "log_run",
     "logged_ticks",
+    "make_figure",
     "serve",
     "spawn_viewer",
     "stream",
     "view",
     "viewer_environment",
+    "write_figures",
     "write_recording",
 ]

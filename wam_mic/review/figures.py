@@ -1,0 +1,334 @@
+"""The paper's Figs. 3-7 from a run, as matplotlib figures and PNG files.
+
+Which figures a run gets is decided from the run itself (:func:`figures_for`):
+
+======  ==============================  ===============================================
+name    shows                           when
+======  ==============================  ===============================================
+fig3    demonstrated and reproduced     the hand plays a demonstration back (the
+        positions (3-D) and velocities  summary has ``tracking``): there is a
+        per axis                        reference to compare with
+fig4    energy, stiffness, damping per  always: every run has its gains
+        axis over time (3 x 3)
+fig5    position and velocity tracking  the run was perturbed (a nonzero ``f_ext``)
+        errors, perturbations shaded
+fig6    GMM ellipses (2 standard        the policy is the GMM/GMR baseline (it holds
+        deviations) over the            the GMM)
+        demonstrations' EE positions
+fig7    x2 stiffness and damping at     the summary has uncertainty probe points;
+        p1, p2, ... (GP beside GMM)     GMM bars when ``compare_baseline`` added them
+======  ==============================  ===============================================
+
+Figures are built on :class:`matplotlib.figure.Figure` with the Agg canvas, never through
+``pyplot``: no global state, no display, no backend switch for the caller.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Ellipse
+
+from wam_mic.review.recording import AXIS_COLORS
+
+DPI = 150
+"""Resolution of the written PNGs [dots per inch]."""
+
+_AXIS = [tuple(c / 255 for c in rgb) for rgb in AXIS_COLORS]
+_HAND = "#8c3cc8"  # purple, Fig. 3(a)
+_DEMO = "black"  # Fig. 3
+_REPRO = "#2ca02c"  # green, Fig. 3
+_GP = "#d62728"  # red columns, Fig. 7
+_GMM = "#2ca02c"  # green columns and ellipses, Figs. 6-7
+_LABELS = ("$x_1$", "$x_2$", "$x_3$")
+
+
+def _figure(width: float, height: float) -> Figure:
+    figure = Figure(figsize=(width, height), dpi=DPI, layout="constrained")
+    FigureCanvasAgg(figure)
+    return figure
+
+
+def _time(log) -> np.ndarray:
+    return log.time - log.time[0]
+
+
+def figure_3(result) -> Figure:
+    """Fig. 3: (a) the hand (purple), the demonstrated EE (black) and the reproduced EE
+    (green) in 3-D, starts 'x' and ends 'o'; (b) EE velocities per axis, demonstrated (solid)
+    against reproduced (dotted)."""
+    log, demo = result.log, result.reference
+    figure = _figure(12.0, 6.0)
+    grid = figure.add_gridspec(3, 2, width_ratios=[1.15, 1.0])
+    ax3d = figure.add_subplot(grid[:, 0], projection="3d")
+    for path, color, label in (
+        (demo.hand, _HAND, "human hand (demonstrated)"),
+        (demo.x, _DEMO, "EE (demonstrated)"),
+        (log.x, _REPRO, "EE (reproduced)"),
+    ):
+        ax3d.plot(*path.T, color=color, label=label, linewidth=1.6)
+        ax3d.scatter(*path[0], marker="x", color=color, s=60, depthshade=False)
+        ax3d.scatter(
+            *path[-1], marker="o", facecolors="none", edgecolors=color, s=60, depthshade=False
+        )
+    everything = np.vstack([demo.hand, demo.x, log.x])
+    ax3d.set_box_aspect(np.maximum(np.ptp(everything, axis=0), 0.05))
+    for set_label, name in zip(
+        (ax3d.set_xlabel, ax3d.set_ylabel, ax3d.set_zlabel), _LABELS, strict=True
+    ):
+        set_label(f"{name} [m]")
+    ax3d.set_title("(a) positions, task frame ('x' start, 'o' end)")
+    ax3d.legend(loc="upper left", fontsize="small")
+    ax3d.view_init(elev=22.0, azim=-60.0)
+
+    t_demo = demo.time - demo.time[0]
+    for i in range(3):
+        ax = figure.add_subplot(grid[i, 1])
+        ax.plot(t_demo, demo.xd[:, i], color=_DEMO, linewidth=1.4, label="demonstrated")
+        ax.plot(_time(log), log.xd[:, i], ":", color=_REPRO, linewidth=2.0, label="reproduced")
+        ax.set_ylabel(f"$\\dot{{x}}_{i + 1}$ [m/s]")
+        ax.grid(alpha=0.3)
+        if i == 0:
+            ax.set_title("(b) EE linear velocities")
+            ax.legend(loc="upper right", fontsize="small")
+        if i == 2:
+            ax.set_xlabel("t [s]")
+    return figure
+
+
+def figure_4(result) -> Figure:
+    """Fig. 4: energy (left), stiffness (centre), damping (right); one row per axis."""
+    log = result.log
+    t = _time(log)
+    columns = (
+        ("energy $E$ [m²/s²]", log.command.energy, "Energy"),
+        ("stiffness $K^P$ [N/m]", np.diagonal(log.command.K_P, axis1=1, axis2=2), "Stiffness"),
+        ("damping $K^V$ [N s/m]", np.diagonal(log.command.K_V, axis1=1, axis2=2), "Damping"),
+    )
+    figure = _figure(12.0, 7.0)
+    axes = figure.subplots(3, 3, sharex=True, squeeze=False)
+    for col, (unit, values, title) in enumerate(columns):
+        for row in range(3):
+            ax = axes[row, col]
+            ax.plot(t, values[:, row], color=_AXIS[row], linewidth=1.5)
+            ax.set_ylabel(f"{_LABELS[row]}: {unit}")
+            ax.grid(alpha=0.3)
+            if row == 0:
+                ax.set_title(title)
+            if row == 2:
+                ax.set_xlabel("t [s]")
+    return figure
+
+
+def _pulses(log) -> list[tuple[float, float]]:
+    """(start, end) [s] of each stretch of nonzero external force, run time."""
+    active = np.any(log.f_ext != 0.0, axis=1)
+    edges = np.diff(np.r_[0, active.astype(np.int8), 0])
+    t = _time(log)
+    dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    return [(float(t[a]), float(t[b - 1]) + dt) for a, b in zip(starts, ends, strict=True)]
+
+
+def figure_5(result) -> Figure:
+    """Fig. 5: position (left) and velocity (right) tracking errors ``x - x_des``,
+    ``xd - xd_des`` per axis, with the perturbations shaded."""
+    log = result.log
+    t = _time(log)
+    errors = (
+        ("position error [m]", log.x - log.command.x_des, "Position error $x - \\hat{x}$"),
+        (
+            "velocity error [m/s]",
+            log.xd - log.command.xd_des,
+            "Velocity error $\\dot{x} - \\dot{\\hat{x}}$",
+        ),
+    )
+    figure = _figure(11.0, 7.0)
+    axes = figure.subplots(3, 2, sharex=True, squeeze=False)
+    pulses = _pulses(log)
+    for col, (unit, values, title) in enumerate(errors):
+        for row in range(3):
+            ax = axes[row, col]
+            for k, (start, end) in enumerate(pulses):
+                ax.axvspan(
+                    start,
+                    end,
+                    color="0.6",
+                    alpha=0.35,
+                    linewidth=0,
+                    label="perturbation" if k == 0 else None,
+                )
+            ax.plot(t, values[:, row], color=_AXIS[row], linewidth=1.4)
+            ax.axhline(0.0, color="0.3", linewidth=0.6)
+            ax.set_ylabel(f"{_LABELS[row]}: {unit}")
+            ax.grid(alpha=0.3)
+            if row == 0:
+                ax.set_title(title)
+                ax.legend(loc="upper right", fontsize="small")
+            if row == 2:
+                ax.set_xlabel("t [s]")
+    return figure
+
+
+def gmm_of(result):
+    """The run's GMM (a :class:`~wam_mic.learning.gmm.GaussianMixture` over
+    ``[hand, x, xd]``) and the index of ``x`` in it, or ``(None, None)``."""
+    gmm = getattr(result.policy, "gmm", None)
+    if gmm is None:
+        return None, None
+    return gmm, len(result.policy.input_indices)
+
+
+def covariance_ellipse(mean, covariance, n_std: float = 2.0, **style) -> Ellipse:
+    """The ``n_std`` standard-deviation contour of a 2-D Gaussian, as a patch.
+
+    Args:
+        mean: shape (2,).
+        covariance: shape (2, 2), symmetric positive definite.
+        n_std: how many standard deviations the semi-axes span.
+    """
+    variances, axes = np.linalg.eigh(covariance)
+    angle = np.degrees(np.arctan2(axes[1, 1], axes[0, 1]))
+    width, height = 2.0 * n_std * np.sqrt(np.clip(variances[::-1], 0.0, None))
+    return Ellipse(xy=mean, width=width, height=height, angle=angle, **style)
+
+
+def figure_6(result) -> Figure:
+    """Fig. 6: the demonstrations' EE positions (grey) and the GMM's components, projected
+    on the planes x1-x2, x1-x3, x2-x3 (green ellipses, two standard deviations)."""
+    gmm, start = gmm_of(result)
+    if gmm is None:
+        raise ValueError("figure_6: the run's policy has no GMM")
+    x = slice(start, start + 3)
+    points = np.vstack([d.x for d in result.demonstrations])
+    figure = _figure(13.0, 4.6)
+    axes = figure.subplots(1, 3, squeeze=False)[0]
+    for ax, (i, j) in zip(axes, ((0, 1), (0, 2), (1, 2)), strict=True):
+        ax.scatter(points[:, i], points[:, j], s=2, color="0.6", label="demonstrated EE")
+        for k in range(gmm.n_components):
+            mean = gmm.means[k, x][[i, j]]
+            covariance = gmm.covariances[k, x, x][np.ix_([i, j], [i, j])]
+            ax.add_patch(
+                covariance_ellipse(
+                    mean,
+                    covariance,
+                    facecolor=(*_rgb(_GMM), 0.25),
+                    edgecolor=_GMM,
+                    linewidth=1.5,
+                    label="GMM component (2 s.d.)" if k == 0 else None,
+                )
+            )
+            ax.plot(*mean, "+", color="darkgreen", markersize=8)
+        ax.set_xlabel(f"{_LABELS[i]} [m]")
+        ax.set_ylabel(f"{_LABELS[j]} [m]")
+        ax.set_title(f"{_LABELS[i]}-{_LABELS[j]}")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="best", fontsize="small")
+    figure.suptitle(
+        f"{len(result.demonstrations)} demonstrations, GMM of {gmm.n_components} components"
+    )
+    return figure
+
+
+def _rgb(color: str) -> tuple[float, float, float]:
+    from matplotlib.colors import to_rgb
+
+    return to_rgb(color)
+
+
+def figure_7(result, axis: str = "x2") -> Figure:
+    """Fig. 7: stiffness (left) and damping (right) along ``axis`` at the probe points, the
+    GP policy's (red) beside the GMM baseline's (green) when the summary has both.
+
+    The gains span decades (the GP's fall to its far-field 0.1 N/m while the GMM's stay
+    high), so the value axis is logarithmic and every bar is labelled with its value.
+    """
+    probes = result.summary["uncertainty"]["points"]
+    policies = [(name, color) for name, color in (("gp", _GP), ("gmm", _GMM)) if probes.get(name)]
+    reference = probes[policies[0][0]]
+    names = [f"{p['name']}\n{p['distance_m']:g} m" for p in reference]
+    figure = _figure(11.0, 4.6)
+    axes = figure.subplots(1, 2, squeeze=False)[0]
+    width = 0.8 / len(policies)
+    for ax, (key, unit, title) in zip(
+        axes,
+        (("stiffness", "N/m", "Stiffness"), ("damping", "N s/m", "Damping")),
+        strict=True,
+    ):
+        for n, (name, color) in enumerate(policies):
+            values = [p[key][axis] for p in probes[name]]
+            offsets = np.arange(len(values)) + (n - 0.5 * (len(policies) - 1)) * width
+            bars = ax.bar(offsets, values, width=width, color=color, label=name.upper())
+            ax.bar_label(bars, labels=[f"{v:.3g}" for v in values], fontsize="small", padding=2)
+        ax.set_xticks(np.arange(len(names)), names)
+        ax.set_yscale("log")
+        ax.set_xlabel("probe point (distance from the demonstrated hand position)")
+        ax.set_ylabel(f"{title} along ${axis[0]}_{axis[1:]}$ [{unit}]")
+        ax.set_title(f"{title} ${axis[0]}_{axis[1:]}$")
+        ax.grid(alpha=0.3, axis="y", which="both")
+        low, high = ax.get_ylim()
+        ax.set_ylim(low, high * 3.0)  # room for the value labels on a log axis
+    handles, labels = axes[0].get_legend_handles_labels()
+    figure.legend(handles, labels, loc="outside upper center", ncol=len(policies))
+    return figure
+
+
+FIGURES: dict[str, tuple[str, Callable[..., Figure]]] = {
+    "fig3": ("fig3_positions_velocities.png", figure_3),
+    "fig4": ("fig4_energy_stiffness_damping.png", figure_4),
+    "fig5": ("fig5_perturbation_errors.png", figure_5),
+    "fig6": ("fig6_gmm.png", figure_6),
+    "fig7": ("fig7_probe_gains.png", figure_7),
+}
+"""Name -> (file name, builder) of every figure."""
+
+
+def figures_for(result) -> list[str]:
+    """The figures ``result`` concerns (the rule in the module docstring), in paper order."""
+    names = []
+    if result.summary.get("tracking") is not None:
+        names.append("fig3")
+    names.append("fig4")
+    if np.any(result.log.f_ext != 0.0):
+        names.append("fig5")
+    if gmm_of(result)[0] is not None:
+        names.append("fig6")
+    if any(result.summary.get("uncertainty", {}).get("points", {}).values()):
+        names.append("fig7")
+    return names
+
+
+def make_figure(result, name: str) -> Figure:
+    """Build figure ``name`` (``"fig3"`` ... ``"fig7"``) of ``result``.
+
+    Raises:
+        KeyError: no such figure.
+    """
+    return FIGURES[name][1](result)
+
+
+def write_figures(result, folder: str | os.PathLike) -> list[Path]:
+    """Write the PNG of every figure the run concerns into ``folder`` (created); return them.
+
+    Each file is written beside its final name and renamed into place.
+    """
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name in figures_for(result):
+        file_name, build = FIGURES[name]
+        path = folder / file_name
+        tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.png")
+        try:
+            build(result).savefig(tmp, dpi=DPI)
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
+        written.append(path)
+    return written
