@@ -21,7 +21,26 @@ def test_run_writes_a_summary(tmp_path, capsys):
     assert [p["name"] for p in summary["uncertainty"]["points"]["gp"]] == ["p1", "p2", "p3"]
     assert summary["real_time_factor"] > 0
     assert "tracking RMS position error" in capsys.readouterr().out
-    assert not list((tmp_path / "out").glob("*.tmp"))
+    assert (tmp_path / "out" / "recording.rrd").stat().st_size > 0
+    figures = sorted(p.name for p in (tmp_path / "out" / "figures").glob("*.png"))
+    assert figures == [
+        "fig3_positions_velocities.png",
+        "fig4_energy_stiffness_damping.png",
+        "fig7_probe_gains.png",
+    ]
+    assert not [p for p in (tmp_path / "out").rglob("*") if "tmp" in p.name]
+
+
+def test_no_recording_writes_summary_and_figures_only(tmp_path):
+    out = tmp_path / "out"
+    assert main(["run", "transport_unit_mass", "--out", str(out), "--no-recording"]) == 0
+    assert (out / "summary.json").is_file() and (out / "figures").is_dir()
+    assert not (out / "recording.rrd").exists()
+
+
+def test_view_of_a_missing_recording_is_bad_input(tmp_path, capsys):
+    assert main(["view", str(tmp_path / "nothing.rrd")]) == 2
+    assert "no such recording" in capsys.readouterr().err
 
 
 def test_list_names_the_bundled_scenarios(capsys):

@@ -24,6 +24,19 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("scenario", metavar="SCENARIO_OR_PATH", help="bundled name or a TOML file")
     run.add_argument("--out", type=Path, help="output folder (default: runs/<scenario>)")
     run.add_argument("--seed", type=int, help="override the scenario's seed")
+    run.add_argument(
+        "--no-recording", action="store_true", help="skip recording.rrd (summary and figures only)"
+    )
+    run.add_argument("--spawn", action="store_true", help="also stream the run to a Rerun viewer")
+    run.add_argument(
+        "--rate", type=float, default=100.0, help="recording samples per simulated second [Hz]"
+    )
+
+    view = commands.add_parser("view", help="open a recording in the Rerun viewer")
+    view.add_argument("path", type=Path, metavar="PATH", help="a recording.rrd")
+    view.add_argument(
+        "--web", action="store_true", help="serve it to a browser on loopback (default headless)"
+    )
 
     commands.add_parser("list", help="list the bundled scenarios")
 
@@ -44,6 +57,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def _run(args) -> int:
     from wam_mic.experiments import load_scenario, run, write_outputs
+    from wam_mic.review import stream, write_figures, write_recording
 
     scenario = load_scenario(args.scenario)
     out_dir = args.out or Path("runs") / scenario.name
@@ -54,7 +68,16 @@ def _run(args) -> int:
             bar.update(round(100 * fraction) - bar.n)
 
         result = run(scenario, seed=args.seed, progress=progress)
+    if not args.rate > 0 or args.rate == float("inf"):
+        raise InputError(
+            f"--rate: must be a positive number of samples per second, got {args.rate}"
+        )
     write_outputs(result, out_dir)
+    figures = write_figures(result, out_dir / "figures")
+    if not args.no_recording:
+        write_recording(result, out_dir / "recording.rrd", rate=args.rate)
+    if args.spawn:
+        stream(result, rate=args.rate)
     s = result.summary
     print(
         f"{scenario.name}: {s['ticks']} ticks, {s['simulated_time_s']:.2f} s simulated "
@@ -86,7 +109,10 @@ def _run(args) -> int:
             + ", ".join(f"{p['name']} {p['stiffness']['x2']:.3g}" for p in points)
             + " N/m"
         )
-    print(f"  wrote {out_dir / 'summary.json'}")
+    written = ["summary.json", *(f"figures/{p.name}" for p in figures)]
+    if not args.no_recording:
+        written.append("recording.rrd")
+    print(f"  wrote into {out_dir}: {', '.join(written)}")
     return EXIT_OK
 
 
@@ -111,11 +137,17 @@ def _demos(args) -> int:
     return EXIT_OK
 
 
+def _view(args) -> int:
+    from wam_mic.review import view
+
+    return view(args.path, web=True if args.web else None)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit code (0 success, 2 bad input)."""
     args = _parser().parse_args(argv)
     try:
-        return {"run": _run, "list": _list, "demos": _demos}[args.command](args)
+        return {"run": _run, "list": _list, "demos": _demos, "view": _view}[args.command](args)
     except InputError as exc:
         print(f"wam-mic: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import time as _time
@@ -114,7 +115,9 @@ def run(
     Raises:
         InputError: a demonstration file is missing or invalid.
     """
-    seed = scenario.seed if seed is None else seed
+    if seed is not None:
+        scenario = dataclasses.replace(scenario, seed=seed)
+    seed = scenario.seed
     demos = tuple(load_demonstration(path) for path in scenario.demonstration_paths())
     reference = demos[scenario.demonstrations.playback]
     points = probe_points(scenario)
