@@ -60,6 +60,10 @@ def _run(args) -> int:
     from wam_mic.review import stream, write_figures, write_recording
 
     scenario = load_scenario(args.scenario)
+    if not args.rate > 0 or args.rate == float("inf"):
+        raise InputError(
+            f"--rate: must be a positive number of samples per second, got {args.rate}"
+        )
     out_dir = args.out or Path("runs") / scenario.name
     # tqdm's delay keeps runs shorter than a second free of a bar.
     with tqdm(total=100, desc=scenario.name, unit="%", delay=1.0, leave=False, disable=None) as bar:
@@ -68,10 +72,6 @@ def _run(args) -> int:
             bar.update(round(100 * fraction) - bar.n)
 
         result = run(scenario, seed=args.seed, progress=progress)
-    if not args.rate > 0 or args.rate == float("inf"):
-        raise InputError(
-            f"--rate: must be a positive number of samples per second, got {args.rate}"
-        )
     write_outputs(result, out_dir)
     figures = write_figures(result, out_dir / "figures")
     if not args.no_recording:
