@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -343,3 +344,51 @@ def test_vertex_normals_point_outwards():
     np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0)
     centroid = vertices.mean(axis=0)
     assert np.all(np.sum(normals * (vertices - centroid), axis=1) > 0.0)
+
+
+def _imageio_ffmpeg():
+    try:
+        import imageio_ffmpeg
+    except ImportError:
+        if os.environ.get("CI", "").lower() in ("1", "true", "yes"):
+            raise
+        pytest.skip("imageio-ffmpeg is not installed (the optional dependency 'video')")
+    return imageio_ffmpeg
+
+
+def test_video_of_a_wam_run_is_an_mp4_and_logged_frames(wam, tmp_path):
+    imageio_ffmpeg = _imageio_ffmpeg()
+    from wam_mic.review import video as video_module
+
+    result, _ = wam
+    clip = video_module.write_video(result, tmp_path / "side.mp4", fps=10.0, width=320, height=240)
+    duration = result.log.time[-1] - result.log.time[0]
+    assert len(clip.times) == len(clip.frames_jpeg) == round(10 * duration) + 1
+    frames, seconds = imageio_ffmpeg.count_frames_and_secs(str(clip.path))
+    assert frames == len(clip.times)
+    assert seconds == pytest.approx(len(clip.times) / 10.0, abs=0.15)
+    reader = imageio_ffmpeg.read_frames(str(clip.path))
+    meta = next(reader)
+    assert tuple(meta["size"]) == (320, 240)
+    first = np.frombuffer(next(reader), dtype=np.uint8).reshape(240, 320, 3)
+    reader.close()
+    assert first.std() > 10.0, "the frame shows a scene, not a flat colour"
+
+    path = recording.write_recording(result, tmp_path / "with_video.rrd", video=clip)
+    entity = f"/{recording.VIDEO}"
+    table = _store(path).reader(index=recording.TIMELINE, contents=entity).to_arrow_table()
+    blobs = table.column(f"{entity}:EncodedImage:blob").to_pylist()
+    time = table.column(recording.TIMELINE).cast("int64").to_numpy() * 1e-9
+    np.testing.assert_allclose(time, clip.times, atol=1e-9)
+    assert len(blobs) == len(clip.times)
+    first = blobs[0][0] if isinstance(blobs[0], list) and len(blobs[0]) == 1 else blobs[0]
+    assert bytes(first) == clip.frames_jpeg[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["side.mp4", "with_video.rrd"]
+
+
+def test_video_needs_a_wam_run(unit_mass, tmp_path):
+    from wam_mic.review.video import write_video
+
+    with pytest.raises(InputError, match="unit-mass"):
+        write_video(unit_mass[0], tmp_path / "none.mp4")
+    assert not list(tmp_path.iterdir())

@@ -9,11 +9,13 @@ from wam_mic.review.recording import (
     logged_ticks,
     write_recording,
 )
+from wam_mic.review.video import Video, write_video
 from wam_mic.review.viewer import Viewer, serve, spawn_viewer, stream, view, viewer_environment
 
 __all__ = [
     "STIFFNESS_SCALE",
     "TIMELINE",
+    "Video",
     "Viewer",
     "blueprint",
     "figures_for",
@@ -27,4 +29,5 @@ __all__ = [
     "viewer_environment",
     "write_figures",
     "write_recording",
+    "write_video",
 ]

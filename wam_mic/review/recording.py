@@ -56,7 +56,6 @@ import rerun.blueprint as rrb
 from scipy.spatial.transform import Rotation
 
 from wam_mic.errors import InputError
-from wam_mic.review import geometry
 
 TIMELINE = "sim_time"
 """The recording's timeline: simulated time from the run's first tick, a duration [s]."""
@@ -268,6 +267,8 @@ def log_run(
 def _log_bodies(recording, scene, log, ticks, index) -> None:
     """Static geoms per body, static poses of fixed bodies, per-tick poses of moving ones."""
     import mujoco
+
+    from wam_mic.review import geometry
 
     model = scene.model
     data = mujoco.MjData(model)
