@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import mujoco
@@ -392,3 +393,66 @@ def test_video_needs_a_wam_run(unit_mass, tmp_path):
     with pytest.raises(InputError, match="unit-mass"):
         write_video(unit_mass[0], tmp_path / "none.mp4")
     assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")  # read while the server writes
+def test_stream_sends_the_same_recording_to_a_viewer(unit_mass, tmp_path):
+    # A headless stand-in for a viewer: Rerun's gRPC server, saving what it receives.
+    from wam_mic.review import stream
+    from wam_mic.review.viewer import free_port
+
+    port = free_port()
+    saved = tmp_path / "received.rrd"
+    arguments = ["--serve-grpc", "--bind", "127.0.0.1", "--port", str(port), "--save", str(saved)]
+    server = subprocess.Popen(
+        [str(rerun_executable()), *arguments],
+        env=viewer_environment(),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.monotonic() + 20.0
+        while not _listening(port) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert stream(unit_mass[0], url=f"rerun+http://127.0.0.1:{port}/proxy") is None
+        sent = _entities(_store(unit_mass[1]))
+        received: set[str] = set()
+        while received != sent and time.monotonic() < deadline:
+            time.sleep(0.2)
+            if saved.is_file() and saved.stat().st_size > 0:
+                try:
+                    received = _entities(_store(saved))
+                except Exception:  # the server is mid-write; read again
+                    received = set()
+        assert received == sent
+    finally:
+        server.terminate()
+        server.wait(timeout=10)
+
+
+def _listening(port: int) -> bool:
+    import socket
+
+    try:
+        with socket.create_connection(("127.0.0.1", port), timeout=0.2):
+            return True
+    except OSError:
+        return False
+
+
+def test_view_serves_a_recording_to_browsers_and_stops(unit_mass):
+    import urllib.request
+
+    from wam_mic.review import view
+
+    with pytest.raises(InputError, match="no such recording"):
+        view(unit_mass[1].with_name("missing.rrd"))
+    viewer = view(unit_mass[1], web=True, wait=False)
+    try:
+        assert viewer.web_url.startswith("http://127.0.0.1:")
+        assert "url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A" in viewer.web_url
+        with urllib.request.urlopen(viewer.web_url, timeout=10) as page:
+            assert page.status == 200 and b"<html" in page.read().lower()
+    finally:
+        viewer.close()
+    assert viewer.process.poll() is not None
