@@ -251,19 +251,22 @@ def test_perturbation_arrow_appears_only_while_the_force_acts(short_run, tmp_pat
     assert time[shown].min() == pytest.approx(min(starts), abs=1e-3)
 
 
-def test_recording_uses_no_viewer_and_leaves_no_temporary_file(unit_mass, tmp_path):
-    # A recording is a plain file write: it must work with viewers and network disabled.
+def test_recording_starts_no_viewer_and_touches_no_rerun_state(unit_mass, tmp_path):
+    # In a fresh process whose Rerun config and data folders are empty: writing a recording
+    # must leave only the .rrd, and Rerun no config or analytics files (a viewer or the
+    # analytics pipeline would create them).
+    import pickle
+
     code = (
         "import pickle, sys; from wam_mic.review import write_recording;"
         "write_recording(pickle.load(open(sys.argv[1], 'rb')), sys.argv[2])"
     )
-    import pickle
-
     blob = tmp_path / "result.pkl"
     blob.write_bytes(pickle.dumps(unit_mass[0]))
     out = tmp_path / "sub" / "run.rrd"
-    env = viewer_environment()
-    env["RERUN"] = "on"
+    env = {k: v for k, v in os.environ.items() if k != "CI"}
+    env.update(RERUN="on", XDG_CONFIG_HOME=str(tmp_path / "config"))
+    env.update(XDG_DATA_HOME=str(tmp_path / "data"), XDG_CACHE_HOME=str(tmp_path / "cache"))
     done = subprocess.run(
         [sys.executable, "-c", code, str(blob), str(out)],
         env=env,
@@ -273,6 +276,8 @@ def test_recording_uses_no_viewer_and_leaves_no_temporary_file(unit_mass, tmp_pa
     )
     assert done.returncode == 0, done.stderr
     assert sorted(p.name for p in out.parent.iterdir()) == ["run.rrd"]
+    for folder in ("config", "data"):
+        assert not (tmp_path / folder / "rerun").exists(), folder
 
 
 _MJCF = """
