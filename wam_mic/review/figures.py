@@ -28,13 +28,19 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse
 
+from wam_mic.errors import InputError
 from wam_mic.review.recording import AXIS_COLORS
+
+if TYPE_CHECKING:
+    from wam_mic.experiments.run import RunResult
+    from wam_mic.learning.gmm import GaussianMixture
 
 DPI = 150
 """Resolution of the written PNGs [dots per inch]."""
@@ -58,7 +64,7 @@ def _time(log) -> np.ndarray:
     return log.time - log.time[0]
 
 
-def figure_3(result) -> Figure:
+def figure_3(result: RunResult) -> Figure:
     """Fig. 3: (a) the hand (purple), the demonstrated EE (black) and the reproduced EE
     (green) in 3-D, starts 'x' and ends 'o'; (b) EE velocities per axis, demonstrated (solid)
     against reproduced (dotted)."""
@@ -101,7 +107,7 @@ def figure_3(result) -> Figure:
     return figure
 
 
-def figure_4(result) -> Figure:
+def figure_4(result: RunResult) -> Figure:
     """Fig. 4: energy (left), stiffness (centre), damping (right); one row per axis."""
     log = result.log
     t = _time(log)
@@ -135,7 +141,7 @@ def _pulses(log) -> list[tuple[float, float]]:
     return [(float(t[a]), float(t[b - 1]) + dt) for a, b in zip(starts, ends, strict=True)]
 
 
-def figure_5(result) -> Figure:
+def figure_5(result: RunResult) -> Figure:
     """Fig. 5: position (left) and velocity (right) tracking errors ``x - x_des``,
     ``xd - xd_des`` per axis, with the perturbations shaded."""
     log = result.log
@@ -175,7 +181,7 @@ def figure_5(result) -> Figure:
     return figure
 
 
-def gmm_of(result):
+def gmm_of(result: RunResult) -> tuple[GaussianMixture | None, int | None]:
     """The run's GMM (a :class:`~wam_mic.learning.gmm.GaussianMixture` over
     ``[hand, x, xd]``) and the index of ``x`` in it, or ``(None, None)``."""
     gmm = getattr(result.policy, "gmm", None)
@@ -198,12 +204,16 @@ def covariance_ellipse(mean, covariance, n_std: float = 2.0, **style) -> Ellipse
     return Ellipse(xy=mean, width=width, height=height, angle=angle, **style)
 
 
-def figure_6(result) -> Figure:
+def figure_6(result: RunResult) -> Figure:
     """Fig. 6: the demonstrations' EE positions (grey) and the GMM's components, projected
-    on the planes x1-x2, x1-x3, x2-x3 (green ellipses, two standard deviations)."""
+    on the planes x1-x2, x1-x3, x2-x3 (green ellipses, two standard deviations).
+
+    Raises:
+        InputError: the run's policy holds no GMM.
+    """
     gmm, start = gmm_of(result)
     if gmm is None:
-        raise ValueError("figure_6: the run's policy has no GMM")
+        raise InputError("figure_6: the run's policy has no GMM (not the GMM/GMR baseline)")
     x = slice(start, start + 3)
     points = np.vstack([d.x for d in result.demonstrations])
     figure = _figure(13.0, 4.6)
@@ -242,7 +252,7 @@ def _rgb(color: str) -> tuple[float, float, float]:
     return to_rgb(color)
 
 
-def figure_7(result, axis: str = "x2") -> Figure:
+def figure_7(result: RunResult, axis: str = "x2") -> Figure:
     """Fig. 7: stiffness (left) and damping (right) along ``axis`` at the probe points, the
     GP policy's (red) beside the GMM baseline's (green) when the summary has both.
 
@@ -289,7 +299,7 @@ FIGURES: dict[str, tuple[str, Callable[..., Figure]]] = {
 """Name -> (file name, builder) of every figure."""
 
 
-def figures_for(result) -> list[str]:
+def figures_for(result: RunResult) -> list[str]:
     """The figures ``result`` concerns (the rule in the module docstring), in paper order."""
     names = []
     if result.summary.get("tracking") is not None:
@@ -304,7 +314,7 @@ def figures_for(result) -> list[str]:
     return names
 
 
-def make_figure(result, name: str) -> Figure:
+def make_figure(result: RunResult, name: str) -> Figure:
     """Build figure ``name`` (``"fig3"`` ... ``"fig7"``) of ``result``.
 
     Raises:
@@ -313,7 +323,7 @@ def make_figure(result, name: str) -> Figure:
     return FIGURES[name][1](result)
 
 
-def write_figures(result, folder: str | os.PathLike) -> list[Path]:
+def write_figures(result: RunResult, folder: str | os.PathLike) -> list[Path]:
     """Write the PNG of every figure the run concerns into ``folder`` (created); return them.
 
     Each file is written beside its final name and renamed into place.

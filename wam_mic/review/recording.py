@@ -46,9 +46,11 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
 import os
 import uuid
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import rerun as rr
@@ -56,6 +58,12 @@ import rerun.blueprint as rrb
 from scipy.spatial.transform import Rotation
 
 from wam_mic.errors import InputError
+
+if TYPE_CHECKING:
+    from wam_mic.experiments.run import RunResult
+    from wam_mic.review.video import Video
+    from wam_mic.sim.log import TickLog
+    from wam_mic.sim.scene import Scene
 
 TIMELINE = "sim_time"
 """The recording's timeline: simulated time from the run's first tick, a duration [s]."""
@@ -113,7 +121,7 @@ COLOR_STIFFNESS = (255, 140, 0, 200)
 COLOR_FORCE = (230, 20, 20)
 
 
-def logged_ticks(log, rate: float = DEFAULT_RATE) -> np.ndarray:
+def logged_ticks(log: TickLog, rate: float = DEFAULT_RATE) -> np.ndarray:
     """Indices of the ticks the recording logs, sorted, unique (see the module docstring).
 
     Args:
@@ -123,7 +131,8 @@ def logged_ticks(log, rate: float = DEFAULT_RATE) -> np.ndarray:
     Raises:
         InputError: ``rate`` is not a positive finite number.
     """
-    if not isinstance(rate, (int, float)) or not math.isfinite(rate) or rate <= 0.0:
+    valid = isinstance(rate, numbers.Real) and not isinstance(rate, bool)
+    if not valid or not math.isfinite(rate) or rate <= 0.0:
         raise InputError(f"rate: expected a positive number of samples per second, got {rate!r}")
     time = log.time
     n = len(time)
@@ -145,7 +154,7 @@ def logged_ticks(log, rate: float = DEFAULT_RATE) -> np.ndarray:
     return np.unique(np.concatenate([nearest, *[np.asarray(e, dtype=int) for e in extra]]))
 
 
-def run_scene(result):
+def run_scene(result: RunResult) -> Scene | None:
     """The run's MuJoCo :class:`~wam_mic.sim.scene.Scene`, rebuilt as the runner built it, or
     ``None`` for a unit-mass run (no robot)."""
     if result.log.q is None:
@@ -162,7 +171,7 @@ def run_scene(result):
     return build_scene(SceneConfig(**settings, timestep=plant.dt))
 
 
-def _eye(result, scene) -> tuple[np.ndarray, np.ndarray]:
+def _eye(result: RunResult, scene: Scene | None) -> tuple[np.ndarray, np.ndarray]:
     """Viewpoint (eye, target) of the 3-D view in world coordinates [m]."""
     if scene is not None:
         import mujoco
@@ -183,7 +192,9 @@ def _eye(result, scene) -> tuple[np.ndarray, np.ndarray]:
     return target + span * np.array([0.6, -2.2, 1.0]), target
 
 
-def blueprint(result, *, video: bool = False, scene=None) -> rrb.Blueprint:
+def blueprint(
+    result: RunResult, *, video: bool = False, scene: Scene | None = None
+) -> rrb.Blueprint:
     """The layout the recording opens on: the 3-D scene beside the gain and error plots.
 
     Args:
@@ -228,7 +239,11 @@ def blueprint(result, *, video: bool = False, scene=None) -> rrb.Blueprint:
 
 
 def log_run(
-    result, recording: rr.RecordingStream, *, rate: float = DEFAULT_RATE, scene=None
+    result: RunResult,
+    recording: rr.RecordingStream,
+    *,
+    rate: float = DEFAULT_RATE,
+    scene: Scene | None = None,
 ) -> np.ndarray:
     """Log ``result`` into ``recording``; return the logged tick indices.
 
@@ -440,15 +455,22 @@ def _jsonable(value):
     return str(value)
 
 
-def new_recording(result) -> rr.RecordingStream:
-    """A fresh recording stream for ``result``, not connected to any sink yet."""
+def new_recording() -> rr.RecordingStream:
+    """A fresh recording stream of application ``wam_mic`` with a new id, no sink yet.
+
+    A new id per run: the viewer merges the data of streams that share an id.
+    """
     return rr.RecordingStream(
         "wam_mic", recording_id=uuid.uuid4(), send_properties=True, default_enabled=True
     )
 
 
 def write_recording(
-    result, path: str | os.PathLike, *, rate: float = DEFAULT_RATE, video=None
+    result: RunResult,
+    path: str | os.PathLike,
+    *,
+    rate: float = DEFAULT_RATE,
+    video: Video | None = None,
 ) -> Path:
     """Write the run's recording to ``path`` (an ``.rrd`` file; folders created); return it.
 
@@ -469,7 +491,7 @@ def write_recording(
     path.parent.mkdir(parents=True, exist_ok=True)
     scene = run_scene(result)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    recording = new_recording(result)
+    recording = new_recording()
     try:
         recording.save(
             tmp, default_blueprint=blueprint(result, video=video is not None, scene=scene)

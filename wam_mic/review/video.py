@@ -14,12 +14,16 @@ import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import rerun as rr
 
 from wam_mic.errors import InputError
 from wam_mic.review.recording import TIMELINE, VIDEO, run_scene
+
+if TYPE_CHECKING:
+    from wam_mic.experiments.run import RunResult
 
 DEFAULT_FPS = 25.0
 """Frames per simulated second [Hz]."""
@@ -62,7 +66,7 @@ def frame_ticks(time: np.ndarray, fps: float) -> np.ndarray:
 
 
 def write_video(
-    result,
+    result: RunResult,
     path: str | os.PathLike,
     *,
     camera: str = "side",

@@ -23,6 +23,7 @@ import urllib.parse
 import urllib.request
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from wam_mic.errors import InputError
 from wam_mic.review.recording import (
@@ -33,6 +34,10 @@ from wam_mic.review.recording import (
     new_recording,
     run_scene,
 )
+
+if TYPE_CHECKING:
+    from wam_mic.experiments.run import RunResult
+    from wam_mic.review.video import Video
 
 LOOPBACK = "127.0.0.1"
 
@@ -274,12 +279,12 @@ def spawn_viewer(
 
 
 def stream(
-    result,
+    result: RunResult,
     *,
     rate: float = DEFAULT_RATE,
     viewer: Viewer | None = None,
     url: str | None = None,
-    video=None,
+    video: Video | None = None,
 ) -> Viewer | None:
     """Send a run's recording to a viewer (spawned by :func:`spawn_viewer` if none is given).
 
@@ -299,7 +304,7 @@ def stream(
         viewer = viewer or spawn_viewer()
         url = viewer.grpc_url
     scene = run_scene(result)
-    recording = new_recording(result)
+    recording = new_recording()
     recording.connect_grpc(
         url, default_blueprint=blueprint(result, video=video is not None, scene=scene)
     )
@@ -311,7 +316,7 @@ def stream(
     return viewer
 
 
-def view(path: str | os.PathLike, *, web: bool | None = None, wait: bool = True):
+def view(path: str | os.PathLike, *, web: bool | None = None, wait: bool = True) -> int | Viewer:
     """Open a recording in the Rerun viewer (``wam-mic view PATH``).
 
     Args:
@@ -336,7 +341,8 @@ def view(path: str | os.PathLike, *, web: bool | None = None, wait: bool = True)
         print(f"Rerun web viewer: {viewer.web_url}", file=sys.stderr)
     else:
         process, log = _start([str(path)], detach=False)
-        viewer = Viewer(process, "", None, log)
+        # A native viewer also listens for SDKs, on Rerun's default port.
+        viewer = Viewer(process, f"rerun+http://{LOOPBACK}:9876/proxy", None, log)
     if not wait:
         return viewer
     try:
