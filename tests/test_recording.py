@@ -461,3 +461,21 @@ def test_view_serves_a_recording_to_browsers_and_stops(unit_mass):
     finally:
         viewer.close()
     assert viewer.process.poll() is not None
+
+
+def test_video_frames_go_in_bounded_chunks(wam, tmp_path, monkeypatch):
+    _imageio_ffmpeg()
+    from wam_mic.review import video as video_module
+
+    result, _ = wam
+    clip = video_module.write_video(result, tmp_path / "v.mp4", fps=20.0, width=320, height=240)
+    limit = 3 * max(len(frame) for frame in clip.frames_jpeg)
+    monkeypatch.setattr(video_module, "CHUNK_BYTES", limit)
+    path = recording.write_recording(result, tmp_path / "v.rrd", video=clip)
+    rows = [
+        chunk.num_rows
+        for chunk in rc.RrdReader(path).stream().to_chunks()
+        if chunk.entity_path == f"/{recording.VIDEO}"
+    ]
+    assert sum(rows) == len(clip.times)
+    assert len(rows) >= len(clip.times) // 3 and max(rows) <= 3

@@ -27,6 +27,8 @@ if TYPE_CHECKING:
 
 DEFAULT_FPS = 25.0
 """Frames per simulated second [Hz]."""
+CHUNK_BYTES = 1 << 20
+"""Largest batch of JPEG frames sent to Rerun at once [bytes] (a chunk holds one batch)."""
 
 
 @dataclass(frozen=True)
@@ -43,14 +45,29 @@ class Video:
     """The MuJoCo camera it was rendered from."""
 
     def log(self, recording: rr.RecordingStream, entity: str = VIDEO) -> None:
-        """Log the frames as images at their times on ``sim_time``."""
-        recording.send_columns(
-            entity,
-            indexes=[rr.TimeColumn(TIMELINE, duration=self.times)],
-            columns=rr.EncodedImage.columns(
-                blob=list(self.frames_jpeg), media_type=["image/jpeg"] * len(self.frames_jpeg)
-            ),
-        )
+        """Log the frames as images at their times on ``sim_time``.
+
+        Sent in chunks of at most :data:`CHUNK_BYTES` rather than one chunk of every frame
+        (~6 MB for the 8 s transport): a viewer fed over the network then gets the images in
+        pieces, and Rerun's store keeps chunks near its usual size.
+        """
+        start = 0
+        while start < len(self.frames_jpeg):
+            stop, size = start, 0
+            while stop < len(self.frames_jpeg) and (
+                stop == start or size + len(self.frames_jpeg[stop]) <= CHUNK_BYTES
+            ):
+                size += len(self.frames_jpeg[stop])
+                stop += 1
+            frames = list(self.frames_jpeg[start:stop])
+            recording.send_columns(
+                entity,
+                indexes=[rr.TimeColumn(TIMELINE, duration=self.times[start:stop])],
+                columns=rr.EncodedImage.columns(
+                    blob=frames, media_type=["image/jpeg"] * len(frames)
+                ),
+            )
+            start = stop
 
 
 def frame_ticks(time: np.ndarray, fps: float) -> np.ndarray:
