@@ -160,6 +160,13 @@ def test_a_bad_rate_is_refused(unit_mass, tmp_path, rate):
     assert not list(tmp_path.iterdir())
 
 
+def test_rerun_turned_off_is_an_error_not_a_missing_file(unit_mass, tmp_path, monkeypatch):
+    monkeypatch.setenv("RERUN", "off")
+    with pytest.raises(InputError, match="RERUN=off"):
+        recording.write_recording(unit_mass[0], tmp_path / "sub" / "off.rrd")
+    assert not list(tmp_path.iterdir())
+
+
 def test_the_rate_sets_the_sampling(unit_mass, tmp_path):
     result, _ = unit_mass
     path = recording.write_recording(result, tmp_path / "sparse.rrd", rate=10.0)

@@ -459,10 +459,20 @@ def new_recording() -> rr.RecordingStream:
     """A fresh recording stream of application ``wam_mic`` with a new id, no sink yet.
 
     A new id per run: the viewer merges the data of streams that share an id.
+
+    Raises:
+        InputError: the environment variable ``RERUN`` turns Rerun off (it would silently
+            drop everything logged).
     """
-    return rr.RecordingStream(
+    recording = rr.RecordingStream(
         "wam_mic", recording_id=uuid.uuid4(), send_properties=True, default_enabled=True
     )
+    if not rr.is_enabled(recording):
+        raise InputError(
+            f"RERUN={os.environ.get('RERUN', '')}: Rerun is turned off in this environment; "
+            "unset RERUN to record (or skip the recording)"
+        )
+    return recording
 
 
 def write_recording(
@@ -484,14 +494,14 @@ def write_recording(
         video: a :class:`~wam_mic.review.video.Video` of the run to log under ``video/side``.
 
     Raises:
-        InputError: ``rate`` is not a positive finite number.
+        InputError: ``rate`` is not a positive finite number, or ``RERUN=off``.
     """
     path = Path(path)
     logged_ticks(result.log, rate)  # check the rate before creating anything
+    recording = new_recording()
     path.parent.mkdir(parents=True, exist_ok=True)
     scene = run_scene(result)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    recording = new_recording()
     try:
         recording.save(
             tmp, default_blueprint=blueprint(result, video=video is not None, scene=scene)
