@@ -66,9 +66,11 @@ def rerun_executable() -> Path:
 
 
 def _offline_config_home() -> Path:
-    """A private ``XDG_CONFIG_HOME`` whose ``rerun/analytics.json`` disables analytics."""
-    user = getattr(os, "getuid", lambda: "user")()
-    home = Path(tempfile.gettempdir()) / f"wam_mic-rerun-config-{user}"
+    """A private ``XDG_CONFIG_HOME`` (``~/.cache/wam_mic/rerun-config``) whose
+    ``rerun/analytics.json`` disables analytics."""
+    # In the user's cache rather than a shared temporary folder, which anyone may pre-empt.
+    cache = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    home = Path(cache) / "wam_mic" / "rerun-config"
     config = home / "rerun" / "analytics.json"
     content = {
         "analytics_enabled": False,
