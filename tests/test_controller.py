@@ -117,7 +117,8 @@ def test_step_response_on_the_wam_matches_the_unit_mass(wam, mj):
     command = _command(x0 + step, k_P=k_P, k_V=k_V)
     mujoco.mj_resetData(model, data)
     data.qpos[:] = q
-    dt, n = model.opt.timestep, 1500
+    model.opt.timestep = dt = 0.001  # the 1 kHz of the WAM's torque loop
+    n = 1500
     x_wam = np.empty((n, 3))
     for i in range(n):
         q, qd = data.qpos.copy(), data.qvel.copy()
