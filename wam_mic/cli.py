@@ -27,7 +27,12 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--no-recording", action="store_true", help="skip recording.rrd (summary and figures only)"
     )
-    run.add_argument("--spawn", action="store_true", help="also stream the run to a Rerun viewer")
+    run.add_argument("--spawn", action="store_true", help="also send the run to a Rerun viewer")
+    run.add_argument(
+        "--video",
+        action="store_true",
+        help="also render side.mp4 from the 'side' camera (WAM runs; needs wam_mic[video])",
+    )
     run.add_argument(
         "--rate", type=float, default=100.0, help="recording samples per simulated second [Hz]"
     )
@@ -57,13 +62,15 @@ def _parser() -> argparse.ArgumentParser:
 
 def _run(args) -> int:
     from wam_mic.experiments import load_scenario, run, write_outputs
-    from wam_mic.review import stream, write_figures, write_recording
+    from wam_mic.review import stream, write_figures, write_recording, write_video
 
     scenario = load_scenario(args.scenario)
     if not args.rate > 0 or args.rate == float("inf"):
         raise InputError(
             f"--rate: must be a positive number of samples per second, got {args.rate}"
         )
+    if args.video and scenario.plant.kind != "wam":
+        raise InputError("--video: only WAM runs have a scene to render")
     out_dir = args.out or Path("runs") / scenario.name
     # tqdm's delay keeps runs shorter than a second free of a bar.
     with tqdm(total=100, desc=scenario.name, unit="%", delay=1.0, leave=False, disable=None) as bar:
@@ -74,10 +81,13 @@ def _run(args) -> int:
         result = run(scenario, seed=args.seed, progress=progress)
     write_outputs(result, out_dir)
     figures = write_figures(result, out_dir / "figures")
+    video = write_video(result, out_dir / "side.mp4") if args.video else None
     if not args.no_recording:
-        write_recording(result, out_dir / "recording.rrd", rate=args.rate)
+        write_recording(result, out_dir / "recording.rrd", rate=args.rate, video=video)
     if args.spawn:
-        stream(result, rate=args.rate)
+        viewer = stream(result, rate=args.rate, video=video)
+        if viewer is not None and viewer.web_url:
+            print(f"  Rerun web viewer: {viewer.web_url}")
     s = result.summary
     print(
         f"{scenario.name}: {s['ticks']} ticks, {s['simulated_time_s']:.2f} s simulated "
@@ -110,6 +120,8 @@ def _run(args) -> int:
             + " N/m"
         )
     written = ["summary.json", *(f"figures/{p.name}" for p in figures)]
+    if video is not None:
+        written.append("side.mp4")
     if not args.no_recording:
         written.append("recording.rrd")
     print(f"  wrote into {out_dir}: {', '.join(written)}")
