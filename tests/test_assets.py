@@ -9,6 +9,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+import wam_dh
 
 from wam_mic.robot import wam_xml_path
 
@@ -56,9 +57,6 @@ AC02 = {
 }
 BASE_MASS = 9.97059584  # AC-02 p.10 [kg]
 ROTOR_INERTIA = [0.201, 0.182, 0.067, 0.034, 0.0033224, 0.0033224, 0.000466939]  # S2 rotorI
-DH_ALPHA = np.pi * np.array([-0.5, 0.5, -0.5, 0.5, -0.5, 0.5, 0.0])  # S1 wam7w.conf
-DH_A = np.array([0.0, 0.0, 0.045, -0.045, 0.0, 0.0, 0.0])
-DH_D = np.array([0.0, 0.0, 0.55, 0.0, 0.3, 0.0, 0.0609])
 
 HOME_TARGET = np.array([0.6, 0.0, -0.4])  # [m] intended flange position, shoulder frame
 BAG_MASS = 0.3  # [kg]
@@ -72,21 +70,9 @@ def load(name: str) -> tuple[mujoco.MjModel, mujoco.MjData]:
 
 def dh_frames(q: np.ndarray) -> list[np.ndarray]:
     """Poses of DH frames 1..7 in the base frame, each shape (4, 4)."""
-    T = np.eye(4)
-    T[2, 3] = SHOULDER_HEIGHT
-    frames = []
-    for theta, d, a, alpha in zip(q, DH_D, DH_A, DH_ALPHA, strict=True):
-        ct, st, ca, sa = np.cos(theta), np.sin(theta), np.cos(alpha), np.sin(alpha)
-        T = T @ np.array(
-            [
-                [ct, -st * ca, st * sa, a * ct],
-                [st, ct * ca, -ct * sa, a * st],
-                [0.0, sa, ca, d],
-                [0.0, 0.0, 0.0, 1.0],
-            ]
-        )
-        frames.append(T)
-    return frames
+    T0 = np.eye(4)
+    T0[2, 3] = SHOULDER_HEIGHT
+    return wam_dh.dh_frames(q, T0)
 
 
 def inertia_matrix(ixx, iyy, izz, ixy, ixz, iyz) -> np.ndarray:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+from wam_dh import dh_frames
 
 from wam_mic import assets as assets_module
 from wam_mic.errors import InputError
@@ -13,26 +14,10 @@ from wam_mic.robot import RobotState, WamModel, read_mjcf_limits, task_inertia, 
 N_CONFIGS = 100
 TOL = 1e-8
 
-# libbarrett's DH table (config/wam7w.conf; facts sheet S1): alpha [pi], a [m], d [m].
-DH_ALPHA = np.pi * np.array([-0.5, 0.5, -0.5, 0.5, -0.5, 0.5, 0.0])
-DH_A = np.array([0.0, 0.0, 0.045, -0.045, 0.0, 0.0, 0.0])
-DH_D = np.array([0.0, 0.0, 0.55, 0.0, 0.3, 0.0, 0.0609])
-
 
 def dh_forward(q: np.ndarray) -> np.ndarray:
-    """Pose of DH frame 7 in DH frame 0, shape (4, 4): prod Rz(q_i) Tz(d_i) Tx(a_i) Rx(alpha_i)."""
-    T = np.eye(4)
-    for theta, d, a, alpha in zip(q, DH_D, DH_A, DH_ALPHA, strict=True):
-        ct, st, ca, sa = np.cos(theta), np.sin(theta), np.cos(alpha), np.sin(alpha)
-        T = T @ np.array(
-            [
-                [ct, -st * ca, st * sa, a * ct],
-                [st, ct * ca, -ct * sa, a * st],
-                [0.0, sa, ca, d],
-                [0.0, 0.0, 0.0, 1.0],
-            ]
-        )
-    return T
+    """Pose of DH frame 7 in DH frame 0, shape (4, 4), from the DH table (the oracle)."""
+    return dh_frames(q)[-1]
 
 
 @pytest.fixture(scope="module")

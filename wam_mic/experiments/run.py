@@ -101,6 +101,16 @@ def build_policy(scenario: Scenario, demos):
     return gmm_policy(scenario, demos)
 
 
+def scene_config(scenario: Scenario):
+    """The :class:`~wam_mic.sim.scene.SceneConfig` of a WAM scenario's plant (imports MuJoCo)."""
+    from wam_mic.sim.scene import SceneConfig
+
+    plant = scenario.plant
+    return SceneConfig(
+        timestep=plant.dt, bag_mass=plant.bag_mass, human_holds_bag=plant.human_holds_bag
+    )
+
+
 def _hand(scenario: Scenario, reference: Demonstration, points: np.ndarray) -> HandPlayback:
     if scenario.hand.kind == "hold":
         return HandPlayback.held_at_each(points, scenario.hand.hold_duration)
@@ -134,16 +144,10 @@ def run(
     else:
         # Imported here: the unit-mass runs need neither MuJoCo nor Pinocchio.
         from wam_mic.control.impedance import ControlMode
-        from wam_mic.sim.scene import SceneConfig, build_scene
+        from wam_mic.sim.scene import build_scene
         from wam_mic.sim.wam import WamRunConfig, simulate_wam
 
-        scene = build_scene(
-            SceneConfig(
-                timestep=scenario.plant.dt,
-                bag_mass=scenario.plant.bag_mass,
-                human_holds_bag=scenario.plant.human_holds_bag,
-            )
-        )
+        scene = build_scene(scene_config(scenario))
         log = simulate_wam(
             policy,
             hand,

@@ -159,16 +159,10 @@ def run_scene(result: RunResult) -> Scene | None:
     ``None`` for a unit-mass run (no robot)."""
     if result.log.q is None:
         return None
-    import dataclasses
+    from wam_mic.experiments.run import scene_config
+    from wam_mic.sim.scene import build_scene
 
-    from wam_mic.sim.scene import SceneConfig, build_scene
-
-    # The runner passes the plant's settings that SceneConfig shares by name (bag_mass,
-    # human_holds_bag, ...) and dt as the timestep; mirror that rather than a fixed list.
-    plant = result.scenario.plant
-    shared = {f.name for f in dataclasses.fields(SceneConfig)}
-    settings = {k: v for k, v in dataclasses.asdict(plant).items() if k in shared}
-    return build_scene(SceneConfig(**settings, timestep=plant.dt))
+    return build_scene(scene_config(result.scenario))
 
 
 def _eye(result: RunResult, scene: Scene | None) -> tuple[np.ndarray, np.ndarray]:
