@@ -93,7 +93,7 @@ def record_demonstration(
         if n % every == 0:
             rec_x[k], rec_xd[k] = state.x, state.xd
             k += 1
-        scene.set_hand(data, hand[n])
+        scene.set_hand(data, hand[n], pose_human=False)  # the body is visual only
         scene.set_torques(data, controller.torques(q, qd, state, passive).tau)
         grip = config.guide_stiffness * (guide[n] - state.x)
         grip += config.guide_damping * (guide_velocity[n] - state.xd)

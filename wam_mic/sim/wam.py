@@ -138,7 +138,7 @@ def simulate_wam(
         q = scene.joint_positions(data)
         qd = scene.joint_velocities(data)
         p_hand = hand_positions[n]
-        scene.set_hand(data, p_hand)
+        scene.set_hand(data, p_hand, pose_human=False)  # the body is visual: posed on replay
         command = policy(p_hand)
         state = robot.state(q, qd)
         out = controller.torques(q, qd, state, command)
