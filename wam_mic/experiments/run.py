@@ -30,7 +30,7 @@ class RunResult:
     """Everything a run produced."""
 
     scenario: Scenario
-    seed: int
+    """The scenario as run (its ``seed`` the one used)."""
     log: TickLog
     """The per-tick record."""
     reference: Demonstration
@@ -42,6 +42,11 @@ class RunResult:
     """The uncertainty probe points p1, p2, ... (K, 3), [m]."""
     summary: dict
     """The content of ``summary.json``."""
+
+    @property
+    def seed(self) -> int:
+        """The seed the run used."""
+        return self.scenario.seed
 
 
 def probe_points(scenario: Scenario) -> np.ndarray:
@@ -159,7 +164,7 @@ def run(
         )
     wall_time = _time.perf_counter() - started
     summary = _summary(scenario, seed, log, reference, demos, policy, points, pulses, wall_time)
-    return RunResult(scenario, seed, log, reference, demos, policy, points, summary)
+    return RunResult(scenario, log, reference, demos, policy, points, summary)
 
 
 def _summary(scenario, seed, log, reference, demos, policy, points, pulses, wall_time) -> dict:
