@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import subprocess
 import sys
@@ -486,3 +487,56 @@ def test_video_frames_go_in_bounded_chunks(wam, tmp_path, monkeypatch):
     ]
     assert sum(rows) == len(clip.times)
     assert len(rows) >= len(clip.times) // 3 and max(rows) <= 3
+
+
+def test_live_stream_sends_the_wam_run_while_it_simulates(tmp_path):
+    """``--spawn`` on a WAM run: the physics loop's monitor sends poses, EE and gains as it
+    goes, under the full recording's entity paths, at the monitor's rate."""
+    from wam_mic.experiments import load_scenario, run
+    from wam_mic.review.live import LiveStream
+    from wam_mic.review.viewer import free_port
+
+    port = free_port()
+    saved = tmp_path / "live.rrd"
+    arguments = ["--serve-grpc", "--bind", "127.0.0.1", "--port", str(port), "--save", str(saved)]
+    server = subprocess.Popen(
+        [str(rerun_executable()), *arguments],
+        env=viewer_environment(),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.monotonic() + 30.0
+        while not _listening(port) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        live = LiveStream(f"rerun+http://127.0.0.1:{port}/proxy", name="transport", rate=20.0)
+        scenario = dataclasses.replace(load_scenario("transport"), duration=0.5)
+        result = run(scenario, monitor=live)
+        live.close()
+        expected = {
+            f"/{path}"
+            for path in (
+                recording.EE_ACTUAL,
+                recording.EE_DESIRED,
+                recording.HAND,
+                recording.STIFFNESS,
+                recording.STIFFNESS_ELLIPSOID,
+                f"{recording.BODIES}/wam_link7",
+            )
+        }
+        received: set[str] = set()
+        while not expected <= received and time.monotonic() < deadline:
+            time.sleep(0.2)
+            if saved.is_file() and saved.stat().st_size > 0:
+                try:
+                    received = _entities(_store(saved))
+                except Exception:  # the server is mid-write; read again
+                    received = set()
+        assert expected <= received
+        times, stiffness = _series(_store(saved), f"/{recording.STIFFNESS}", "Scalars:scalars")
+        np.testing.assert_allclose(times, np.arange(0.0, 0.5 + 1e-9, 0.05), atol=1e-9)
+        logged = np.diagonal(result.log.command.K_P[::50], axis1=1, axis2=2)
+        np.testing.assert_allclose(np.reshape(stiffness, logged.shape), logged)
+    finally:
+        server.terminate()
+        server.wait(timeout=10)

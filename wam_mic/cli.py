@@ -72,22 +72,32 @@ def _run(args) -> int:
     if args.video and scenario.plant.kind != "wam":
         raise InputError("--video: only WAM runs have a scene to render")
     out_dir = args.out or Path("runs") / scenario.name
+    viewer = live = None
+    if args.spawn:
+        from wam_mic.review import spawn_viewer
+        from wam_mic.review.live import LiveStream
+
+        viewer = spawn_viewer()
+        if viewer.web_url:
+            print(f"  Rerun web viewer: {viewer.web_url}")
+        if scenario.plant.kind == "wam":  # the unit mass runs in batch: sent when done
+            live = LiveStream(viewer.grpc_url, name=scenario.name)
     # tqdm's delay keeps runs shorter than a second free of a bar.
     with tqdm(total=100, desc=scenario.name, unit="%", delay=1.0, leave=False, disable=None) as bar:
 
         def progress(fraction: float) -> None:
             bar.update(round(100 * fraction) - bar.n)
 
-        result = run(scenario, seed=args.seed, progress=progress)
+        result = run(scenario, seed=args.seed, progress=progress, monitor=live)
+    if live is not None:
+        live.close()
     write_outputs(result, out_dir)
     figures = write_figures(result, out_dir / "figures")
     video = write_video(result, out_dir / "side.mp4") if args.video else None
     if not args.no_recording:
         write_recording(result, out_dir / "recording.rrd", rate=args.rate, video=video)
-    if args.spawn:
-        viewer = stream(result, rate=args.rate, video=video)
-        if viewer is not None and viewer.web_url:
-            print(f"  Rerun web viewer: {viewer.web_url}")
+    if viewer is not None:
+        stream(result, rate=args.rate, viewer=viewer, video=video)
     s = result.summary
     print(
         f"{scenario.name}: {s['ticks']} ticks, {s['simulated_time_s']:.2f} s simulated "

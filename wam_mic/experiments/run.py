@@ -123,9 +123,14 @@ def _hand(scenario: Scenario, reference: Demonstration, points: np.ndarray) -> H
 
 
 def run(
-    scenario: Scenario, *, seed: int | None = None, progress: Progress | None = None
+    scenario: Scenario,
+    *,
+    seed: int | None = None,
+    progress: Progress | None = None,
+    monitor=None,
 ) -> RunResult:
-    """Run ``scenario``; ``seed`` overrides the scenario's.
+    """Run ``scenario``; ``seed`` overrides the scenario's; ``monitor`` watches a WAM run as it
+    goes (see :func:`wam_mic.sim.wam.simulate_wam`; a unit-mass run takes none).
 
     Raises:
         InputError: a demonstration file is missing or invalid.
@@ -161,6 +166,7 @@ def run(
             duration=scenario.duration,
             perturbations=pulses,
             progress=progress,
+            monitor=monitor,
         )
     wall_time = _time.perf_counter() - started
     summary = _summary(scenario, seed, log, reference, demos, policy, points, pulses, wall_time)

@@ -291,7 +291,9 @@ def _log_bodies(recording, scene, log, ticks, index) -> None:
     moving = geometry.moving_bodies(model)
     for b in drawn:
         if not moving[b]:
-            recording.log(f"{BODIES}/{geometry.body_entity(model, b)}", _pose(data, b), static=True)
+            recording.log(
+                f"{BODIES}/{geometry.body_entity(model, b)}", body_pose(data, b), static=True
+            )
     moving_drawn = [b for b in drawn if moving[b]]
 
     # Replay the logged state through the kinematics: joints from log.q, the bag's free joint
@@ -316,7 +318,8 @@ def _log_bodies(recording, scene, log, ticks, index) -> None:
         )
 
 
-def _pose(data, body: int) -> rr.Transform3D:
+def body_pose(data, body: int) -> rr.Transform3D:
+    """The pose of MuJoCo body ``body`` in ``data`` as a Rerun transform (world frame)."""
     w, x, y, z = data.xquat[body]
     return rr.Transform3D(translation=data.xpos[body], quaternion=[x, y, z, w])
 

@@ -87,6 +87,7 @@ def simulate_wam(
     duration: float | None = None,
     perturbations: Sequence[ForcePulse] = (),
     progress: Callable[[float], None] | None = None,
+    monitor=None,
 ) -> TickLog:
     """Run the policy on the WAM in MuJoCo for ``duration`` [s] (the hand's by default).
 
@@ -103,6 +104,9 @@ def simulate_wam(
         duration: simulated time [s].
         perturbations: force pulses on the EE, task frame.
         progress: called now and then with the fraction done.
+        monitor: watches the run as it goes, e.g. :class:`wam_mic.review.live.LiveStream`:
+            ``monitor.start(scene, data)`` after the reset, then every ``monitor.period``
+            simulated seconds ``monitor.sample(t, scene, data, state, command, hand)``.
     """
     scene = scene or build_scene(SceneConfig())
     robot = robot or WamModel(scene.config.wam_xml)
@@ -134,6 +138,10 @@ def simulate_wam(
     bag = slice(scene.bag_qpos_adr, scene.bag_qpos_adr + 7)
     commands: list[ImpedanceCommand] = []
     report_every = max(1, n_ticks // 100)
+    sample_every = 0
+    if monitor is not None:
+        monitor.start(scene, data)
+        sample_every = max(1, round(monitor.period / dt))
     for n in range(n_ticks):
         q = scene.joint_positions(data)
         qd = scene.joint_velocities(data)
@@ -150,6 +158,8 @@ def simulate_wam(
         log_saturated[n] = out.saturated
         commands.append(command)
         mujoco.mj_step(model, data)
+        if sample_every and n % sample_every == 0:
+            monitor.sample(time[n], scene, data, state, command, p_hand)
         if progress is not None and n % report_every == 0:
             progress(n / n_ticks)
     if progress is not None:
