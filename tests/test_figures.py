@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from matplotlib.image import imread
 from matplotlib.patches import Ellipse, Rectangle
 
+from wam_mic.experiments import load_scenario, run
 from wam_mic.review import figures
 
 
@@ -122,7 +125,7 @@ def test_covariance_ellipse_axes_and_angle():
     assert rotated.angle % 180.0 == pytest.approx(45.0)
 
 
-def test_fig7_bars_are_the_summary_gains(baseline, transport):
+def test_fig7_bars_are_the_summary_gains(baseline):
     figure = figures.make_figure(baseline, "fig7")
     stiffness, damping = figure.axes
     points = baseline.summary["uncertainty"]["points"]
@@ -140,7 +143,11 @@ def test_fig7_bars_are_the_summary_gains(baseline, transport):
     assert damping.get_ylabel() == "Damping along $x_2$ [N s/m]"
     assert [t.get_text() for t in figure.legends[0].get_texts()] == ["GP", "GMM"]
     # Without compare_baseline, the GP's bars alone.
-    alone = figures.make_figure(transport, "fig7")
+    scenario = load_scenario("transport_unit_mass")
+    scenario = dataclasses.replace(
+        scenario, uncertainty=dataclasses.replace(scenario.uncertainty, compare_baseline=False)
+    )
+    alone = figures.make_figure(run(scenario), "fig7")
     assert len(alone.axes[0].patches) == 3
 
 
