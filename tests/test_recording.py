@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import subprocess
@@ -408,10 +409,10 @@ def test_video_needs_a_wam_run(unit_mass, tmp_path):
     assert not list(tmp_path.iterdir())
 
 
-@pytest.mark.filterwarnings("ignore:RRD file has no footer")  # read while the server writes
-def test_stream_sends_the_same_recording_to_a_viewer(unit_mass, tmp_path):
-    # A headless stand-in for a viewer: Rerun's gRPC server, saving what it receives.
-    from wam_mic.review import stream
+@contextlib.contextmanager
+def grpc_server(tmp_path: Path):
+    """A headless stand-in for a viewer: Rerun's gRPC server on loopback, saving what it
+    receives; yields ``(url, saved_path)``."""
     from wam_mic.review.viewer import free_port
 
     port = free_port()
@@ -427,20 +428,34 @@ def test_stream_sends_the_same_recording_to_a_viewer(unit_mass, tmp_path):
         deadline = time.monotonic() + 20.0
         while not _listening(port) and time.monotonic() < deadline:
             time.sleep(0.05)
-        assert stream(unit_mass[0], url=f"rerun+http://127.0.0.1:{port}/proxy") is None
-        sent = _entities(_store(unit_mass[1]))
-        received: set[str] = set()
-        while received != sent and time.monotonic() < deadline:
-            time.sleep(0.2)
-            if saved.is_file() and saved.stat().st_size > 0:
-                try:
-                    received = _entities(_store(saved))
-                except Exception:  # the server is mid-write; read again
-                    received = set()
-        assert received == sent
+        yield f"rerun+http://127.0.0.1:{port}/proxy", saved
     finally:
         server.terminate()
         server.wait(timeout=10)
+
+
+def received_entities(saved: Path, until, timeout: float = 30.0) -> set[str]:
+    """The entities in the server's file once ``until(entities)`` holds (or the timeout)."""
+    deadline = time.monotonic() + timeout
+    received: set[str] = set()
+    while not until(received) and time.monotonic() < deadline:
+        time.sleep(0.2)
+        if saved.is_file() and saved.stat().st_size > 0:
+            try:
+                received = _entities(_store(saved))
+            except Exception:  # the server is mid-write; read again
+                received = set()
+    return received
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")  # read while the server writes
+def test_stream_sends_the_same_recording_to_a_viewer(unit_mass, tmp_path):
+    from wam_mic.review import stream
+
+    with grpc_server(tmp_path) as (url, saved):
+        assert stream(unit_mass[0], url=url) is None
+        sent = _entities(_store(unit_mass[1]))
+        assert received_entities(saved, lambda got: got == sent) == sent
 
 
 def _listening(port: int) -> bool:
@@ -489,27 +504,15 @@ def test_video_frames_go_in_bounded_chunks(wam, tmp_path, monkeypatch):
     assert len(rows) >= len(clip.times) // 3 and max(rows) <= 3
 
 
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")  # read while the server writes
 def test_live_stream_sends_the_wam_run_while_it_simulates(tmp_path):
     """``--spawn`` on a WAM run: the physics loop's monitor sends poses, EE and gains as it
     goes, under the full recording's entity paths, at the monitor's rate."""
     from wam_mic.experiments import load_scenario, run
     from wam_mic.review.live import LiveStream
-    from wam_mic.review.viewer import free_port
 
-    port = free_port()
-    saved = tmp_path / "live.rrd"
-    arguments = ["--serve-grpc", "--bind", "127.0.0.1", "--port", str(port), "--save", str(saved)]
-    server = subprocess.Popen(
-        [str(rerun_executable()), *arguments],
-        env=viewer_environment(),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    try:
-        deadline = time.monotonic() + 30.0
-        while not _listening(port) and time.monotonic() < deadline:
-            time.sleep(0.05)
-        live = LiveStream(f"rerun+http://127.0.0.1:{port}/proxy", name="transport", rate=20.0)
+    with grpc_server(tmp_path) as (url, saved):
+        live = LiveStream(url, name="transport", rate=20.0)
         scenario = dataclasses.replace(load_scenario("transport"), duration=0.5)
         result = run(scenario, monitor=live)
         live.close()
@@ -524,19 +527,8 @@ def test_live_stream_sends_the_wam_run_while_it_simulates(tmp_path):
                 f"{recording.BODIES}/wam_link7",
             )
         }
-        received: set[str] = set()
-        while not expected <= received and time.monotonic() < deadline:
-            time.sleep(0.2)
-            if saved.is_file() and saved.stat().st_size > 0:
-                try:
-                    received = _entities(_store(saved))
-                except Exception:  # the server is mid-write; read again
-                    received = set()
-        assert expected <= received
+        assert expected <= received_entities(saved, lambda got: expected <= got)
         times, stiffness = _series(_store(saved), f"/{recording.STIFFNESS}", "Scalars:scalars")
-        np.testing.assert_allclose(times, np.arange(0.0, 0.5 + 1e-9, 0.05), atol=1e-9)
-        logged = np.diagonal(result.log.command.K_P[::50], axis1=1, axis2=2)
-        np.testing.assert_allclose(np.reshape(stiffness, logged.shape), logged)
-    finally:
-        server.terminate()
-        server.wait(timeout=10)
+    np.testing.assert_allclose(times, np.arange(0.0, 0.5 + 1e-9, 0.05), atol=1e-9)
+    logged = np.diagonal(result.log.command.K_P[::50], axis1=1, axis2=2)
+    np.testing.assert_allclose(np.reshape(stiffness, logged.shape), logged)
