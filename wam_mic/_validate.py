@@ -1,10 +1,10 @@
-"""Input checks shared by the maths modules: finite arrays of the right shape, positive scalars."""
+"""Input checks shared by the maths modules: finite arrays, positive scalars, SPD matrices."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from wam_mic.errors import InputError
+from wam_mic.errors import InputError, NotSPDError
 
 
 def finite_array(value, field: str, *, ndim: int | tuple[int, ...] | None = None) -> np.ndarray:
@@ -37,3 +37,22 @@ def positive_scalar(value, field: str) -> float:
     if not np.isfinite(number) or number <= 0.0:
         raise InputError(f"{field}: must be a finite number > 0, got {value!r}")
     return number
+
+
+def spd_matrix(matrix, field: str, size: int) -> np.ndarray:
+    """Return ``matrix`` as a float array after checking it is a symmetric positive-definite
+    ``(size, size)`` matrix; raise :class:`NotSPDError` naming ``field`` otherwise."""
+    matrix = finite_array(matrix, field, ndim=2)
+    if matrix.shape != (size, size):
+        raise InputError(f"{field}: expected shape ({size}, {size}), got {matrix.shape}")
+    scale = max(float(np.max(np.abs(matrix))), np.finfo(float).tiny)
+    if np.max(np.abs(matrix - matrix.T)) > 1e-10 * scale:
+        raise NotSPDError(f"{field}: not symmetric")
+    try:
+        np.linalg.cholesky(matrix)
+    except np.linalg.LinAlgError:
+        eig_min = float(np.min(np.linalg.eigvalsh(0.5 * (matrix + matrix.T))))
+        raise NotSPDError(
+            f"{field}: not positive definite (smallest eigenvalue {eig_min:.3g})"
+        ) from None
+    return matrix

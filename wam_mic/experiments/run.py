@@ -179,7 +179,9 @@ def _summary(scenario, seed, log, reference, demos, policy, points, pulses, wall
     probes = {scenario.policy.kind: metrics.probe_gains(policy, points, distances)}
     if scenario.uncertainty.compare_baseline:
         other = "gmm" if scenario.policy.kind == "gp" else "gp"
-        fitted = gmm_policy(scenario, demos) if other == "gmm" else gp_policy(scenario, demos)
+        fitted = (
+            gmm_policy(scenario, demos, policy) if other == "gmm" else gp_policy(scenario, demos)
+        )
         probes[other] = metrics.probe_gains(fitted, points, distances)
     summary = {
         "scenario": scenario.name,

@@ -15,7 +15,7 @@ from typing import NamedTuple
 import numpy as np
 import scipy.linalg
 
-from wam_mic._validate import finite_array, positive_scalar
+from wam_mic._validate import finite_array, positive_scalar, spd_matrix
 from wam_mic.errors import InputError, NotSPDError
 
 N_DOF = 3  # Cartesian translational degrees of freedom, M in the paper
@@ -44,25 +44,6 @@ def double_integrator(dt: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         return np.block([[zero, eye], [zero, zero]]), np.vstack([zero, eye])
     dt = positive_scalar(dt, "dt")
     return np.block([[eye, dt * eye], [zero, eye]]), np.vstack([0.5 * dt**2 * eye, dt * eye])
-
-
-def _check_spd(matrix, field: str, size: int) -> np.ndarray:
-    """Return ``matrix`` as a float array after checking it is a symmetric positive-definite
-    ``(size, size)`` matrix; raise :class:`NotSPDError` naming ``field`` otherwise."""
-    matrix = finite_array(matrix, field, ndim=2)
-    if matrix.shape != (size, size):
-        raise InputError(f"{field}: expected shape ({size}, {size}), got {matrix.shape}")
-    scale = max(float(np.max(np.abs(matrix))), np.finfo(float).tiny)
-    if np.max(np.abs(matrix - matrix.T)) > 1e-10 * scale:
-        raise NotSPDError(f"{field}: not symmetric")
-    try:
-        np.linalg.cholesky(matrix)
-    except np.linalg.LinAlgError:
-        eig_min = float(np.min(np.linalg.eigvalsh(0.5 * (matrix + matrix.T))))
-        raise NotSPDError(
-            f"{field}: not positive definite (smallest eigenvalue {eig_min:.3g})"
-        ) from None
-    return matrix
 
 
 def _is_diagonal(matrix: np.ndarray) -> bool:
@@ -112,8 +93,8 @@ def solve_lqr(Q, R) -> LQRSolution:
     Raises:
         NotSPDError: ``Q`` or ``R`` is not symmetric positive definite.
     """
-    Q = _check_spd(Q, "Q", N_STATE)
-    R = _check_spd(R, "R", N_DOF)
+    Q = spd_matrix(Q, "Q", N_STATE)
+    R = spd_matrix(R, "R", N_DOF)
     if _is_diagonal(Q) and _is_diagonal(R):
         q, r = np.diag(Q), np.diag(R)
         k_P, k_V = lqr_gains_diagonal(q[:N_DOF], q[N_DOF:], r)
@@ -182,8 +163,8 @@ def discrete_lqr_gains(Q, R, dt: float) -> tuple[np.ndarray, np.ndarray]:
     Returns:
         ``(K_P, K_V)``, each (3, 3).
     """
-    Q = _check_spd(Q, "Q", N_STATE)
-    R = _check_spd(R, "R", N_DOF)
+    Q = spd_matrix(Q, "Q", N_STATE)
+    R = spd_matrix(R, "R", N_DOF)
     A, B = double_integrator(dt)
     P = scipy.linalg.solve_discrete_are(A, B, Q, R)
     K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
@@ -216,8 +197,8 @@ def finite_horizon_gains(Q, R, dt: float) -> tuple[np.ndarray, np.ndarray, np.nd
     if Q.shape[0] < 1:
         raise InputError("Q: the horizon must hold at least one step")
     for t in range(Q.shape[0]):
-        _check_spd(Q[t], f"Q[{t}]", N_STATE)
-        _check_spd(R[t], f"R[{t}]", N_DOF)
+        spd_matrix(Q[t], f"Q[{t}]", N_STATE)
+        spd_matrix(R[t], f"R[{t}]", N_DOF)
     A, B = double_integrator(dt)
     horizon = Q.shape[0]
     K = np.zeros((horizon, N_DOF, N_STATE))

@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wam_mic._validate import finite_array, positive_scalar
-from wam_mic.errors import InputError, NotFittedError, NotSPDError
+from wam_mic._validate import finite_array, positive_scalar, spd_matrix
+from wam_mic.errors import InputError, NotFittedError
 from wam_mic.gains.lqr import lqr_gains
 from wam_mic.learning.gmm import GaussianMixture, GMMInit
 from wam_mic.policy.command import ImpedanceCommand
@@ -229,17 +229,9 @@ def _inverse_spd(covariance: np.ndarray, floor: float) -> np.ndarray:
 
 
 def _check_R(R) -> np.ndarray:
-    """``R`` as a (3, 3) float array, or :class:`NotSPDError` unless symmetric positive
-    definite."""
-    R = finite_array(R, "R", ndim=2)
-    if R.shape != (N_DOF, N_DOF):
-        raise InputError(f"R: expected shape (3, 3), got {R.shape}")
-    scale = max(float(np.max(np.abs(R))), np.finfo(float).tiny)
-    if np.max(np.abs(R - R.T)) > 1e-10 * scale:
-        raise NotSPDError("R: not symmetric")
-    eig_min = float(np.min(np.linalg.eigvalsh(R)))
-    if eig_min <= 0.0:
-        raise NotSPDError(f"R: not positive definite (smallest eigenvalue {eig_min:.3g})")
+    """``R`` as a read-only, exactly symmetric (3, 3) array, or :class:`NotSPDError` unless
+    symmetric positive definite."""
+    R = spd_matrix(R, "R", N_DOF)
     R = 0.5 * (R + R.T)
     R.setflags(write=False)
     return R
