@@ -35,7 +35,9 @@ def test_synthetic_demonstration_is_the_papers_task():
     demo = bag_carrying_demonstration(seed=0)
     assert demo.duration == pytest.approx(8.0)
     assert np.allclose(np.diff(demo.time), 0.01)
-    assert np.min(np.linalg.norm(demo.hand - DEMONSTRATED_POINT, axis=1)) == 0.0
+    # The hand is translated onto the point at one sample: exact up to the rounding of
+    # (a + (p - a)), a few ulps of 1 m.
+    assert np.min(np.linalg.norm(demo.hand - DEMONSTRATED_POINT, axis=1)) <= 1e-15
     speed = np.abs(demo.xd)
     # The lift is along x3 and comes first; the carry is along x2 and comes second.
     t_lift = demo.time[np.argmax(speed[:, 2])]
@@ -52,11 +54,18 @@ def test_synthetic_demonstration_is_reproducible_and_varies_with_the_seed():
     assert np.max(np.abs(a.hand - c.hand)) > 1e-3
 
 
-def test_bundled_demonstration_regenerates_bit_for_bit(repo_root):
+def test_bundled_demonstration_regenerates_from_its_seed(repo_root):
+    """The bundled file was written on another machine: numpy's vectorised sin and exp round
+    differently on other CPUs (measured: 2.2e-16 m in hand and x between AVX2 and AVX-512
+    kernels, 1.1e-14 m/s in the finite-difference xd, which divides by 2 dt = 0.02 s). Within
+    one machine the generator is bit-for-bit (the test above); across machines 1e-12 m and
+    1e-10 m/s absolute: far above rounding, far below anything a tracking error could show."""
     bundled = load_demonstration(repo_root / "scenarios" / "data" / "synthetic_transport.npz")
     fresh = bag_carrying_demonstration(seed=0)
-    for name in ("time", "hand", "x", "xd"):
-        np.testing.assert_array_equal(getattr(bundled, name), getattr(fresh, name))
+    np.testing.assert_array_equal(bundled.time, fresh.time)  # arange / rate: exact everywhere
+    for name in ("hand", "x"):
+        np.testing.assert_allclose(getattr(bundled, name), getattr(fresh, name), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(bundled.xd, fresh.xd, rtol=0, atol=1e-10)
 
 
 def test_bad_files_name_the_file_and_field(tmp_path):

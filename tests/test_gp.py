@@ -64,8 +64,14 @@ def test_optimised_hyperparameters_match_sklearn():
     oracle = GaussianProcessRegressor(kernel, alpha=0.0, n_restarts_optimizer=3, random_state=0)
     oracle.fit(X, Y)
     assert fit.optimized and fit.success
-    # Both maximise the same likelihood: ours is at least as good as sklearn's best restart.
-    assert fit.log_marginal_likelihood >= oracle.log_marginal_likelihood_value_ - 1e-6
+    # Our optimum, evaluated by sklearn's independent likelihood: the same value, and a
+    # stationary point of it (the gradient in log-hyperparameters vanishes). Which of two
+    # local optimisers ends higher is no theorem; that both stop at one maximum is.
+    theta = np.log([fit.signal_variance, fit.length_scale / np.sqrt(2.0), fit.noise_variance])
+    lml, gradient = oracle.log_marginal_likelihood(theta, eval_gradient=True)
+    assert fit.log_marginal_likelihood == pytest.approx(lml, rel=1e-9, abs=1e-9)
+    # L-BFGS-B stops at a projected gradient of about 1e-5 per unit of log-hyperparameter.
+    np.testing.assert_allclose(gradient, 0.0, atol=1e-3)
     learned = oracle.kernel_.get_params()
     assert fit.length_scale == pytest.approx(np.sqrt(2) * learned["k1__k2__length_scale"], 1e-3)
     assert fit.signal_variance == pytest.approx(learned["k1__k1__constant_value"], 1e-3)

@@ -103,7 +103,7 @@ def test_stiffness_falls_with_distance_to_the_demonstration(reproduction):
     """Sec. IV-C, Fig. 7: at p1, p2, p3 (0.1, 0.2, 0.5 m along -x1) stiffness does not grow,
     and at p3 it is the far-field prior of signal_variance, lambda_R, lambda_E and the mean."""
     demo, policy, _ = reproduction
-    assert np.min(np.linalg.norm(demo.hand - DEMONSTRATED_POINT, axis=1)) == 0.0
+    assert np.min(np.linalg.norm(demo.hand - DEMONSTRATED_POINT, axis=1)) <= 1e-15  # ulps of 1 m
     points = DEMONSTRATED_POINT - np.outer([0.1, 0.2, 0.5], [1.0, 0.0, 0.0])
     command = policy(points)
     k_P = np.diagonal(command.K_P, axis1=1, axis2=2)

@@ -65,10 +65,16 @@ def test_batch_equals_single_queries(demo):
     for i, query in enumerate(hand[::10]):
         single = policy(query)
         for name in ("x_des", "xd_des", "K_P", "K_V", "variance", "energy"):
-            np.testing.assert_allclose(getattr(batch[i], name), getattr(single, name), rtol=1e-12)
+            # Batched and single queries take different BLAS kernels (matrix-matrix against
+            # matrix-vector), whose sums round differently on different CPUs: a few ulps of
+            # values of order 1 (m, m/s, N/m), so atol 1e-12 for entries near zero (x_des
+            # components of 1e-4 m, off-diagonal gains) and rtol 1e-12 for the rest.
+            np.testing.assert_allclose(
+                getattr(batch[i], name), getattr(single, name), rtol=1e-12, atol=1e-12
+            )
     penalties_Q, penalties_R = policy.penalties(hand[3])
-    np.testing.assert_allclose(np.diag(penalties_Q), 1.0 / policy(hand[3]).variance)
-    np.testing.assert_allclose(np.diag(penalties_R), 0.1 / policy(hand[3]).energy)
+    np.testing.assert_allclose(np.diag(penalties_Q), 1.0 / policy(hand[3]).variance, rtol=1e-12)
+    np.testing.assert_allclose(np.diag(penalties_R), 0.1 / policy(hand[3]).energy, rtol=1e-12)
 
 
 def test_far_field_is_the_prior_on_impedance(demo):

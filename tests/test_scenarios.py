@@ -3,6 +3,7 @@
 import numpy as np
 
 from wam_mic.demos import DEMONSTRATED_POINT, load_demonstration
+from wam_mic.demos.synthetic import BagCarryingScript
 from wam_mic.sim.teaching import record_demonstration
 
 AXES = ("x1", "x2", "x3")
@@ -84,11 +85,26 @@ def test_the_unit_mass_scenario_runs(scenario_run):
     assert result.summary["tracking"]["rms_position_m"]["norm"] <= 5e-3
 
 
-def test_bundled_demonstrations_are_reproducible_bit_for_bit(repo_root):
+def test_bundled_demonstrations_regenerate_from_their_seeds(repo_root):
+    """The bundled recording was made on another machine, where numpy's sin/exp and MuJoCo's
+    sums round differently (measured between AVX2 and AVX-512 kernels: 1.1e-16 m in hand,
+    4e-15 m in x, 2e-13 m/s in xd). The guided arm is a stable closed loop, so rounding does
+    not grow over the 8 s: 1e-9 m and 1e-8 m/s absolute (a 1 kHz simulation resolves
+    nothing near that) leave ample room and still catch any change to the recording."""
     bundled = load_demonstration(repo_root / "scenarios" / "data" / "transport_demo_1.npz")
     fresh = record_demonstration(1)
+    np.testing.assert_array_equal(bundled.time, fresh.time)
+    for name in ("hand", "x"):
+        np.testing.assert_allclose(getattr(bundled, name), getattr(fresh, name), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(bundled.xd, fresh.xd, rtol=0, atol=1e-8)
+
+
+def test_recording_is_bit_for_bit_on_one_machine():
+    """Within one process the teaching simulation is deterministic to the last bit."""
+    script = BagCarryingScript(duration=1.0)
+    a, b = (record_demonstration(3, script=script) for _ in range(2))
     for name in ("time", "hand", "x", "xd"):
-        np.testing.assert_array_equal(getattr(bundled, name), getattr(fresh, name))
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
 
 
 def test_the_gp_demonstration_passes_the_papers_point(repo_root):
