@@ -241,14 +241,20 @@ class TestInput:
 
 
 class TestAssetLookup:
-    def test_repository_assets_first(self, repo_root):
+    def test_repository_assets_in_a_checkout(self, repo_root, monkeypatch):
+        monkeypatch.delenv("WAM_MIC_ASSETS", raising=False)
         assert wam_xml_path() == repo_root / "assets" / "barrett_wam" / "wam.xml"
 
-    def test_env_var_when_package_is_installed_elsewhere(self, monkeypatch, tmp_path, repo_root):
+    def test_env_var_comes_first(self, monkeypatch, tmp_path, repo_root):
+        (tmp_path / "barrett_wam").mkdir()
+        (tmp_path / "barrett_wam" / "wam.xml").write_text("<mujoco/>")
+        monkeypatch.setenv("WAM_MIC_ASSETS", str(tmp_path))
+        assert wam_xml_path() == tmp_path / "barrett_wam" / "wam.xml"
+
+    def test_nothing_found_names_the_places_and_the_variable(self, monkeypatch, tmp_path):
         monkeypatch.setattr(assets_module, "__file__", str(tmp_path / "a" / "assets.py"))
-        monkeypatch.setenv("WAM_MIC_ASSETS", str(repo_root / "assets"))
-        assert wam_xml_path() == repo_root / "assets" / "barrett_wam" / "wam.xml"
-        monkeypatch.delenv("WAM_MIC_ASSETS")
+        monkeypatch.setattr(assets_module.resources, "files", lambda _: tmp_path / "none")
+        monkeypatch.setenv("WAM_MIC_ASSETS", str(tmp_path / "empty"))
         with pytest.raises(FileNotFoundError, match="WAM_MIC_ASSETS"):
             wam_xml_path()
 

@@ -3,12 +3,12 @@
 import pytest
 
 from wam_mic import InputError
+from wam_mic.assets import bundled_dir
 from wam_mic.experiments import bundled_scenarios, load_scenario
-from wam_mic.experiments.scenario import SCENARIO_DIR
 
 
 def test_every_bundled_scenario_loads(repo_root):
-    assert SCENARIO_DIR == repo_root / "scenarios"
+    assert bundled_dir("scenarios") == repo_root / "scenarios"  # a source checkout's
     names = bundled_scenarios()
     assert "transport" in names
     for name, description in names.items():

@@ -1,35 +1,99 @@
-"""Where the bundled robot assets are, found without importing MuJoCo or Pinocchio."""
+"""Where the bundled data is: the robot assets and the scenarios, without MuJoCo or Pinocchio.
+
+The repository keeps ``assets/`` and ``scenarios/`` at its top level. A wheel carries them
+inside the package, as ``wam_mic/_bundled/assets`` and ``wam_mic/_bundled/scenarios``
+(mapped there at build time by hatchling's ``force-include``, see ``pyproject.toml``), and
+they are read through :mod:`importlib.resources`. A source checkout or an editable install
+finds them at the repository's top level, beside the package.
+"""
 
 from __future__ import annotations
 
 import os
-import sysconfig
+from importlib import resources
 from pathlib import Path
 
 ASSETS_ENV = "WAM_MIC_ASSETS"
-"""Environment variable naming an ``assets`` directory that holds ``barrett_wam/wam.xml``."""
+"""Environment variable naming an ``assets`` directory that holds ``barrett_wam/wam.xml``;
+it takes precedence over the bundled assets."""
+
+SCENARIOS_ENV = "WAM_MIC_SCENARIOS"
+"""Environment variable naming the user's scenario folder(s) (``os.pathsep``-separated),
+searched by name before the bundled scenarios."""
+
+BUNDLED_PREFIX = "bundled:"
+"""Prefix of a path relative to the bundled scenarios' folder, as outputs record it:
+``bundled:data/transport_demo_0.npz``."""
 
 _WAM_XML = Path("barrett_wam") / "wam.xml"
 
 
-def wam_xml_path() -> Path:
-    """Path of the WAM's MJCF file ``assets/barrett_wam/wam.xml``.
+def bundled_dir(name: str) -> Path:
+    """The bundled folder ``name`` (``"assets"`` or ``"scenarios"``) on the file system.
 
-    Looked up, in order: the repository's ``assets/`` beside the ``wam_mic`` package (a source
-    checkout or an editable install); the directory named by ``$WAM_MIC_ASSETS``; and
-    ``<data prefix>/share/wam_mic/assets`` (where a non-editable install would place the assets
-    if the project ships them as setuptools data files).
+    Raises:
+        FileNotFoundError: neither the installed package nor the repository holds it.
+    """
+    packaged = resources.files("wam_mic") / "_bundled" / name
+    candidates = [Path(str(packaged)), Path(__file__).resolve().parents[1] / name]
+    for folder in candidates:
+        if folder.is_dir():
+            return folder
+    looked = ", ".join(str(folder) for folder in candidates)
+    raise FileNotFoundError(f"bundled {name} not found; looked in: {looked}")
+
+
+def wam_xml_path() -> Path:
+    """Path of the WAM's MJCF file ``barrett_wam/wam.xml``.
+
+    Looked up, in order: the directory named by ``$WAM_MIC_ASSETS``; the bundled assets
+    (the wheel's, or the repository's ``assets/``).
 
     Raises:
         FileNotFoundError: none of these holds ``barrett_wam/wam.xml``; the message lists
             the places looked in.
     """
-    candidates = [Path(__file__).resolve().parents[1] / "assets"]
+    candidates = []
     if os.environ.get(ASSETS_ENV):
         candidates.append(Path(os.environ[ASSETS_ENV]).expanduser())
-    candidates.append(Path(sysconfig.get_path("data")) / "share" / "wam_mic" / "assets")
+    try:
+        candidates.append(bundled_dir("assets"))
+    except FileNotFoundError:
+        pass
     for assets in candidates:
         if (assets / _WAM_XML).is_file():
             return assets / _WAM_XML
-    looked = ", ".join(str(assets / _WAM_XML) for assets in candidates)
+    looked = ", ".join(str(assets / _WAM_XML) for assets in candidates) or "nowhere"
     raise FileNotFoundError(f"WAM asset not found; looked in: {looked} (set ${ASSETS_ENV})")
+
+
+def scenario_dirs() -> list[Path]:
+    """The folders searched for a scenario by name: ``$WAM_MIC_SCENARIOS``'s, then the
+    bundled one."""
+    dirs = [Path(p).expanduser() for p in os.environ.get(SCENARIOS_ENV, "").split(os.pathsep)]
+    dirs = [d for d in dirs if str(d) not in ("", ".")]
+    try:
+        dirs.append(bundled_dir("scenarios"))
+    except FileNotFoundError:
+        pass
+    return dirs
+
+
+def portable_path(path: Path, base: Path | None = None) -> str:
+    """``path`` as outputs record it, never absolute: ``bundled:REL`` inside the bundled
+    scenarios' folder, else relative to ``base`` (default: the working directory)."""
+    path = Path(path).resolve()
+    try:
+        bundled = bundled_dir("scenarios").resolve()
+        return BUNDLED_PREFIX + path.relative_to(bundled).as_posix()
+    except (FileNotFoundError, ValueError):
+        pass
+    return Path(os.path.relpath(path, (base or Path.cwd()).resolve())).as_posix()
+
+
+def resolve_path(text: str, base: Path) -> Path:
+    """The file a recorded path names: ``bundled:REL`` in the bundled scenarios' folder,
+    a relative path against ``base``, an absolute one as it is."""
+    if text.startswith(BUNDLED_PREFIX):
+        return bundled_dir("scenarios") / text[len(BUNDLED_PREFIX) :]
+    return (base / text).resolve()

@@ -43,16 +43,18 @@ def _parser() -> argparse.ArgumentParser:
         "--web", action="store_true", help="serve it to a browser on loopback (default headless)"
     )
 
-    commands.add_parser("list", help="list the bundled scenarios")
+    listing = commands.add_parser(
+        "list", help="list the scenarios ($WAM_MIC_SCENARIOS's, then the bundled ones)"
+    )
+    listing.add_argument("folder", nargs="?", type=Path, help="list this folder's instead")
 
     demos = commands.add_parser("demos", help="demonstrations")
     demo_commands = demos.add_subparsers(dest="demos_command", required=True, metavar="ACTION")
     record = demo_commands.add_parser(
         "record", help="record kinesthetic demonstrations of the bag transport in MuJoCo"
     )
-    record.add_argument(
-        "--out", type=Path, default=None, help="folder (default: the bundled scenarios/data)"
-    )
+    record.add_argument("--out", type=Path, default=Path("demos"), help="folder (default: ./demos)")
+    record.add_argument("--force", action="store_true", help="overwrite existing files")
     record.add_argument(
         "--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4], help="one demonstration each"
     )
@@ -138,23 +140,41 @@ def _run(args) -> int:
     return EXIT_OK
 
 
-def _list(_args) -> int:
-    from wam_mic.experiments import bundled_scenarios
+def _list(args) -> int:
+    from wam_mic.assets import SCENARIOS_ENV, scenario_dirs
+    from wam_mic.experiments.scenario import scenarios_in
 
-    scenarios = bundled_scenarios()
-    width = max(map(len, scenarios), default=0)
+    if args.folder is not None:
+        if not args.folder.is_dir():
+            raise InputError(f"{args.folder}: no such folder")
+        folders = [args.folder]
+    else:
+        folders = scenario_dirs()
+    scenarios: dict[str, str] = {}
+    for folder in folders:
+        for name, description in scenarios_in(folder).items():
+            scenarios.setdefault(name, description)  # the first folder's wins, as in `run`
+    if not scenarios:
+        looked = ", ".join(str(f) for f in folders) or f"nowhere (set ${SCENARIOS_ENV})"
+        raise InputError(f"no scenarios (*.toml) in {looked}")
+    width = max(map(len, scenarios))
     for name, description in scenarios.items():
         print(f"{name:<{width}}  {description}")
     return EXIT_OK
 
 
 def _demos(args) -> int:
-    from wam_mic.experiments.scenario import SCENARIO_DIR
+    out_dir = args.out
+    targets = [out_dir / f"{args.prefix}_{seed}.npz" for seed in args.seeds]
+    existing = [str(path) for path in targets if path.exists()]
+    if existing and not args.force:
+        raise InputError(f"{existing[0]}: exists; --force overwrites it")
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError(f"--out: {out_dir} is not a folder")
     from wam_mic.sim.teaching import record_demonstration
 
-    out_dir = args.out or SCENARIO_DIR / "data"
-    for seed in args.seeds:
-        path = record_demonstration(seed).save(out_dir / f"{args.prefix}_{seed}.npz")
+    for seed, path in zip(args.seeds, targets, strict=True):
+        record_demonstration(seed).save(path)
         print(f"recorded seed {seed}: {path}")
     return EXIT_OK
 

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import os
+import platform
 import time as _time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -12,11 +14,15 @@ from pathlib import Path
 
 import numpy as np
 
+from wam_mic.assets import portable_path
 from wam_mic.demos.format import Demonstration, load_demonstration
 from wam_mic.experiments import metrics
 from wam_mic.experiments.scenario import Scenario
+from wam_mic.policy.command import ImpedanceCommand
 from wam_mic.policy.gmr_mic import GMRParameters, GMRPolicy
+from wam_mic.policy.tracking_loss import TrackingLossGuard
 from wam_mic.policy.uncertainty_aware import UncertaintyAwareParameters, UncertaintyAwarePolicy
+from wam_mic.sensing import Outlier, Tracker, Window
 from wam_mic.sim.log import TickLog
 from wam_mic.sim.playback import ForcePulse, HandPlayback
 from wam_mic.sim.pointmass import simulate_pointmass
@@ -106,6 +112,53 @@ def build_policy(scenario: Scenario, demos):
     return gmm_policy(scenario, demos)
 
 
+def tracker(scenario: Scenario) -> Tracker:
+    """The scenario's hand tracker (``[sensor]``)."""
+    sensor = scenario.sensor
+    return Tracker(
+        noise_std=sensor.noise_std,
+        latency=sensor.latency,
+        dropouts=tuple(Window(w.start, w.duration) for w in sensor.dropouts),
+        freezes=tuple(Window(w.start, w.duration) for w in sensor.freezes),
+        outliers=tuple(Outlier(o.time, o.offset) for o in sensor.outliers),
+    )
+
+
+def stochastic(scenario: Scenario) -> bool:
+    """Whether the scenario's ``seed`` changes its result.
+
+    What is random in a run, all of it drawn from generators seeded by ``seed``: the hand
+    tracker's noise (``sensor.noise_std``). The GMM baseline's EM starts from the
+    demonstrations' time-based split, which is deterministic, so it draws nothing.
+    """
+    return tracker(scenario).stochastic
+
+
+def random_streams(seed: int) -> dict[str, np.random.Generator]:
+    """One independent generator per random consumer of a run, all from ``seed``
+    (:class:`numpy.random.SeedSequence` spawning): adding a consumer leaves the others'
+    draws unchanged."""
+    names = ("tracker",)
+    children = np.random.SeedSequence(seed).spawn(len(names))
+    return {name: np.random.default_rng(child) for name, child in zip(names, children, strict=True)}
+
+
+def far_field_command(gp: UncertaintyAwarePolicy) -> ImpedanceCommand:
+    """The GP policy's command far from all data (its prior on impedance), held at the prior
+    mean: what the robot becomes when it cannot trust its input."""
+    k_P, k_V = gp.far_field_gains()
+    p = gp.parameters
+    prior = gp.gp.prior_mean
+    return ImpedanceCommand(
+        x_des=prior[:3].copy(),
+        xd_des=np.zeros(3),
+        K_P=np.diag(k_P),
+        K_V=np.diag(k_V),
+        variance=np.full(6, p.signal_variance),
+        energy=prior[3:] ** 2 + p.lambda_E,
+    )
+
+
 def scene_config(scenario: Scenario):
     """The :class:`~wam_mic.sim.scene.SceneConfig` of a WAM scenario's plant (imports MuJoCo)."""
     from wam_mic.sim.scene import SceneConfig
@@ -119,7 +172,41 @@ def scene_config(scenario: Scenario):
 def _hand(scenario: Scenario, reference: Demonstration, points: np.ndarray) -> HandPlayback:
     if scenario.hand.kind == "hold":
         return HandPlayback.held_at_each(points, scenario.hand.hold_duration)
-    return HandPlayback(reference.time - reference.time[0], reference.hand)
+    return HandPlayback(reference.time, reference.hand)
+
+
+def played_back(demo: Demonstration) -> Demonstration:
+    """``demo`` on the run's clock: a run plays its demonstration back from t = 0, so the
+    reference it is measured against starts at 0 too, whatever time the file starts at."""
+    if demo.time[0] == 0.0:
+        return demo
+    return dataclasses.replace(demo, time=demo.time - demo.time[0])
+
+
+VERSIONED = ("wam_mic", "mujoco", "pin", "numpy", "scipy", "scikit-learn", "rerun-sdk")
+"""The distributions whose versions every summary records."""
+
+
+def versions() -> dict[str, str | None]:
+    """Versions of Python and of :data:`VERSIONED` (``None`` if one is not installed)."""
+    from importlib import metadata
+
+    out: dict[str, str | None] = {"python": platform.python_version()}
+    for name in VERSIONED:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def sha256(path: Path) -> str:
+    """Hex SHA-256 of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as stream:
+        for block in iter(lambda: stream.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def run(
@@ -139,15 +226,26 @@ def run(
         scenario = dataclasses.replace(scenario, seed=seed)
     seed = scenario.seed
     demos = tuple(load_demonstration(path) for path in scenario.demonstration_paths())
-    reference = demos[scenario.demonstrations.playback]
+    reference = played_back(demos[scenario.demonstrations.playback])
     points = probe_points(scenario)
-    policy = build_policy(scenario, demos)
+    if scenario.policy.kind == "gp":
+        gp = policy = gp_policy(scenario, demos)
+    else:
+        gp = gp_policy(scenario, demos)
+        policy = gmm_policy(scenario, demos, gp)
     hand = _hand(scenario, reference, points)
     pulses = [ForcePulse(p.start, p.duration, np.asarray(p.force)) for p in scenario.perturbations]
+    dt = scenario.plant.dt
+    duration = hand.duration if scenario.duration is None else scenario.duration
+    ticks = np.arange(round(duration / dt) + 1) * dt
+    tracked = tracker(scenario).track(ticks, hand, random_streams(seed)["tracker"])
+    guarded = TrackingLossGuard(
+        policy, far_field_command(gp), loss_ramp=scenario.sensor.loss_ramp, dt=dt
+    )
     started = _time.perf_counter()
     if scenario.plant.kind == "pointmass":
         log = simulate_pointmass(
-            policy, hand, dt=scenario.plant.dt, duration=scenario.duration, perturbations=pulses
+            guarded, hand, dt=dt, duration=duration, perturbations=pulses, tracked=tracked
         )
         if progress is not None:
             progress(1.0)
@@ -163,32 +261,37 @@ def run(
             hand,
             scene=scene,
             config=WamRunConfig(mode=ControlMode(scenario.plant.compensation)),
-            duration=scenario.duration,
+            duration=duration,
             perturbations=pulses,
             progress=progress,
             monitor=monitor,
         )
     wall_time = _time.perf_counter() - started
-    summary = _summary(scenario, seed, log, reference, demos, policy, points, pulses, wall_time)
+    probed = {scenario.policy.kind: policy}
+    if scenario.uncertainty.compare_baseline:
+        probed["gp"] = gp
+        if "gmm" not in probed:
+            probed["gmm"] = gmm_policy(scenario, demos, gp)
+    distances = scenario.uncertainty.distances
+    probes = {kind: metrics.probe_gains(p, points, distances) for kind, p in probed.items()}
+    summary = _summary(scenario, seed, log, reference, probes, pulses, wall_time)
+    summary["tracker"] = {"lost_ticks": guarded.lost_ticks}
     return RunResult(scenario, log, reference, demos, policy, points, summary)
 
 
-def _summary(scenario, seed, log, reference, demos, policy, points, pulses, wall_time) -> dict:
+def _summary(scenario, seed, log, reference, probes, pulses, wall_time) -> dict:
     simulated = float(log.time[-1] - log.time[0])
-    distances = scenario.uncertainty.distances
-    probes = {scenario.policy.kind: metrics.probe_gains(policy, points, distances)}
-    if scenario.uncertainty.compare_baseline:
-        other = "gmm" if scenario.policy.kind == "gp" else "gp"
-        fitted = (
-            gmm_policy(scenario, demos, policy) if other == "gmm" else gp_policy(scenario, demos)
-        )
-        probes[other] = metrics.probe_gains(fitted, points, distances)
     summary = {
         "scenario": scenario.name,
         "description": scenario.description,
         "seed": seed,
+        "stochastic": stochastic(scenario),
         "parameters": scenario.to_dict(),
-        "demonstrations": [str(p) for p in scenario.demonstration_paths()],
+        "demonstrations": [
+            {"path": portable_path(p, scenario.base_dir), "sha256": sha256(p)}
+            for p in scenario.demonstration_paths()
+        ],
+        "versions": versions(),
         "ticks": len(log),
         "tracking": metrics.tracking(log, reference) if scenario.hand.kind == "playback" else None,
         "gains": metrics.gain_peaks(log),
@@ -209,14 +312,21 @@ def _summary(scenario, seed, log, reference, demos, policy, points, pulses, wall
 
 
 def write_outputs(result: RunResult, out_dir: str | os.PathLike) -> Path:
-    """Write ``summary.json`` into ``out_dir`` (created), atomically; return the folder."""
+    """Write ``summary.json`` and the resolved ``scenario.toml`` (which reproduces the run:
+    ``wam-mic run OUT/scenario.toml``) into ``out_dir`` (created), each atomically; return
+    the folder."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    path = out_dir / "summary.json"
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(result.summary, indent=2, default=_jsonable) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
+    _write_atomic(out_dir / "scenario.toml", result.scenario.to_toml(out_dir))
+    summary = json.dumps(result.summary, indent=2, default=_jsonable) + "\n"
+    _write_atomic(out_dir / "summary.json", summary)
     return out_dir
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
 
 
 def _jsonable(value):

@@ -10,11 +10,16 @@ An unknown key is an error that names it and lists the valid keys.
 from __future__ import annotations
 
 import dataclasses
+import math
+import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, get_args, get_origin, get_type_hints
 
+import tomli_w
+
+from wam_mic.assets import SCENARIOS_ENV, bundled_dir, portable_path, resolve_path, scenario_dirs
 from wam_mic.errors import InputError
 
 if sys.version_info >= (3, 11):
@@ -22,8 +27,9 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-SCENARIO_DIR = Path(__file__).resolve().parents[2] / "scenarios"
-"""The bundled scenarios' folder, at the top of the repository."""
+
+def _bundled_scenarios_dir() -> Path:
+    return bundled_dir("scenarios")
 
 
 @dataclass(frozen=True)
@@ -106,6 +112,48 @@ class PerturbationConfig:
 
 
 @dataclass(frozen=True)
+class WindowConfig:
+    """A time window of a tracker fault."""
+
+    start: float
+    """Onset, [s]."""
+    duration: float
+    """Length, [s]."""
+
+
+@dataclass(frozen=True)
+class OutlierConfig:
+    """A one-sample jump of the tracked hand."""
+
+    time: float
+    """When, [s] (the tick nearest it)."""
+    offset: tuple[float, float, float]
+    """Added to that sample, task frame, [m]."""
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """The hand tracker between the human and the policy (:mod:`wam_mic.sensing`): the
+    policy reads the tracked hand, the simulated human's hand follows its true path."""
+
+    noise_std: float = 0.0
+    """Standard deviation of Gaussian noise on every sample and axis, [m]; seeded by the
+    scenario's ``seed``."""
+    latency: float = 0.0
+    """Delay of the tracked hand behind the true one, [s]."""
+    dropouts: tuple[WindowConfig, ...] = ()
+    """Windows in which the tracker gives no sample (NaN)."""
+    freezes: tuple[WindowConfig, ...] = ()
+    """Windows in which the tracker repeats its last sample."""
+    outliers: tuple[OutlierConfig, ...] = ()
+    """One-sample jumps."""
+    loss_ramp: float = 0.2
+    """While the tracker gives no valid sample, the robot holds its last valid ``x_des`` and
+    ramps its gains to the far-field limit over this time, [s]
+    (:class:`wam_mic.policy.TrackingLossGuard`)."""
+
+
+@dataclass(frozen=True)
 class UncertaintyConfig:
     """Where the gains are probed away from the data (Sec. IV-C, Fig. 7)."""
 
@@ -137,18 +185,41 @@ class Scenario:
     hand: HandConfig = field(default_factory=HandConfig)
     perturbations: tuple[PerturbationConfig, ...] = ()
     uncertainty: UncertaintyConfig = field(default_factory=UncertaintyConfig)
-    base_dir: Path = SCENARIO_DIR
-    """Folder against which relative paths are resolved (the scenario file's)."""
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    base_dir: Path = field(default_factory=_bundled_scenarios_dir)
+    """Folder against which relative paths are resolved (the scenario file's); not a
+    parameter, so never recorded (outputs hold no absolute path)."""
 
     def demonstration_paths(self) -> list[Path]:
-        """The demonstration files, resolved against :attr:`base_dir`."""
-        return [(self.base_dir / f).resolve() for f in self.demonstrations.files]
+        """The demonstration files: ``bundled:REL`` in the bundled scenarios' folder, other
+        relative paths against :attr:`base_dir`."""
+        return [resolve_path(f, self.base_dir) for f in self.demonstrations.files]
 
     def to_dict(self) -> dict[str, Any]:
-        """All parameters as plain JSON-able data (for ``summary.json``)."""
+        """All parameters as plain JSON-able data (for ``summary.json``), without
+        :attr:`base_dir`; ``None`` (a default left to the run) is kept."""
         data = dataclasses.asdict(self)
-        data["base_dir"] = str(self.base_dir)
+        del data["base_dir"]
         return data
+
+    def to_toml(self, out_dir: str | os.PathLike) -> str:
+        """The scenario as a TOML file that lives in ``out_dir`` and reproduces this one:
+        every parameter written out, the demonstration files as ``bundled:REL`` or relative
+        to ``out_dir`` (never absolute)."""
+        data = _drop_none(self.to_dict())
+        data["demonstrations"]["files"] = [
+            portable_path(p, Path(out_dir)) for p in self.demonstration_paths()
+        ]
+        return tomli_w.dumps(data)
+
+
+def _drop_none(value: Any) -> Any:
+    """TOML has no null: a ``None`` field is left out, so it takes its default again."""
+    if isinstance(value, dict):
+        return {k: _drop_none(v) for k, v in value.items() if v is not None}
+    if isinstance(value, list | tuple):
+        return [_drop_none(v) for v in value]
+    return value
 
 
 def _convert(value: Any, hint: Any, where: str) -> Any:
@@ -187,6 +258,8 @@ def _convert(value: Any, hint: Any, where: str) -> Any:
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise InputError(f"{where}: expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise InputError(f"{where}: must be a finite number, got {value!r}")
         return float(value)
     if hint is str:
         if not isinstance(value, str):
@@ -247,6 +320,16 @@ def _check(scenario: Scenario, source: str) -> None:
     for i, pulse in enumerate(scenario.perturbations):
         if pulse.start < 0 or pulse.duration <= 0:
             fail(f"perturbations[{i}]: start must be >= 0 and duration > 0 s")
+    sensor = scenario.sensor
+    if sensor.noise_std < 0 or sensor.latency < 0 or sensor.loss_ramp < 0:
+        fail("sensor: noise_std, latency and loss_ramp must be >= 0")
+    for kind in ("dropouts", "freezes"):
+        for i, window in enumerate(getattr(sensor, kind)):
+            if window.start < 0 or window.duration <= 0:
+                fail(f"sensor.{kind}[{i}]: start must be >= 0 and duration > 0 s")
+    for i, outlier in enumerate(sensor.outliers):
+        if outlier.time < 0:
+            fail(f"sensor.outliers[{i}].time: must be >= 0 s, got {outlier.time}")
     probe = scenario.uncertainty
     if sum(d * d for d in probe.direction) == 0:
         fail("uncertainty.direction: must not be the zero vector")
@@ -268,8 +351,19 @@ def scenario_from_dict(
     return scenario
 
 
+def find_scenario(name: str) -> Path | None:
+    """The file of the scenario called ``name`` in :func:`wam_mic.assets.scenario_dirs`
+    (``$WAM_MIC_SCENARIOS``'s folders first, then the bundled one), or ``None``."""
+    for folder in scenario_dirs():
+        path = folder / f"{name}.toml"
+        if path.is_file():
+            return path
+    return None
+
+
 def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Read a scenario by bundled name (``"transport"``) or from a TOML file path.
+    """Read a scenario by name (``"transport"``, looked up in ``$WAM_MIC_SCENARIOS`` then
+    among the bundled ones) or from a TOML file path.
 
     Raises:
         InputError: no such scenario, unreadable TOML, an unknown key, or a bad value; the
@@ -277,29 +371,41 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     """
     path = Path(name_or_path)
     if path.suffix != ".toml" and not path.exists():
-        path = SCENARIO_DIR / f"{name_or_path}.toml"
-        if not path.is_file():
+        found = find_scenario(str(name_or_path))
+        if found is None:
+            where = f" or in ${SCENARIOS_ENV}" if os.environ.get(SCENARIOS_ENV) else ""
             raise InputError(
-                f"{name_or_path}: no such scenario; bundled ones are "
+                f"{name_or_path}: no such scenario{where}; bundled ones are "
                 f"{', '.join(bundled_scenarios()) or 'none'}"
             )
+        path = found
     if not path.is_file():
         raise InputError(f"{path}: no such scenario file")
     try:
         table = tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise InputError(f"{path}: not valid TOML ({exc})") from None
+    except OSError as exc:
+        raise InputError(f"{path}: not readable ({exc.strerror})") from None
     return scenario_from_dict(
         table, name=path.stem, base_dir=path.resolve().parent, source=str(path)
     )
 
 
-def bundled_scenarios() -> dict[str, str]:
-    """The bundled scenarios: name -> one-line description."""
+def scenarios_in(folder: str | os.PathLike) -> dict[str, str]:
+    """The scenarios in ``folder``: name -> one-line description (or why it is invalid)."""
     out = {}
-    for path in sorted(SCENARIO_DIR.glob("*.toml")):
+    for path in sorted(Path(folder).glob("*.toml")):
         try:
             out[path.stem] = load_scenario(path).description
         except InputError as exc:
             out[path.stem] = f"(invalid: {exc})"
     return out
+
+
+def bundled_scenarios() -> dict[str, str]:
+    """The bundled scenarios: name -> one-line description (empty if none is installed)."""
+    try:
+        return scenarios_in(bundled_dir("scenarios"))
+    except FileNotFoundError:
+        return {}

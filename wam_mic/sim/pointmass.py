@@ -25,6 +25,7 @@ def simulate_pointmass(
     xd0=None,
     perturbations: Sequence[ForcePulse] = (),
     chunk: int = 2000,
+    tracked: np.ndarray | None = None,
 ) -> TickLog:
     """Drive a unit mass with a policy's impedance force, ``xdd = F + F_ext``.
 
@@ -42,11 +43,16 @@ def simulate_pointmass(
         x0, xd0: initial EE position [m] and velocity [m/s], shape (3,); by default the first
             command's desired state (the robot starts where it is asked to be).
         perturbations: external force pulses on the EE.
+        tracked: what the policy reads of the hand at each tick, shape (N, 3) [m] for the N
+            ticks of the run (a tracker's output, NaN where it lost the hand); by default
+            the hand itself.
     """
     dt = positive_scalar(dt, "dt")
     duration = hand.duration if duration is None else positive_scalar(duration, "duration")
     time = np.arange(round(duration / dt) + 1) * dt
-    inputs = hand(time)
+    inputs = hand(time) if tracked is None else np.asarray(tracked, dtype=float)
+    if inputs.shape != (len(time), 3):
+        raise InputError(f"tracked: expected shape ({len(time)}, 3), got {inputs.shape}")
     parts = [policy(inputs[i : i + chunk]) for i in range(0, len(time), chunk)]
     command = ImpedanceCommand.concatenate(parts)
     x = np.empty((len(time), 3))
