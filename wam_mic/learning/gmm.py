@@ -1,9 +1,10 @@
-"""Gaussian mixture model fitted by EM, and Gaussian mixture regression (GMR) by conditioning."""
+"""Gaussian mixture model, fitted by scikit-learn's EM, and Gaussian mixture regression (GMR)."""
 
 from __future__ import annotations
 
 import math
 import operator
+import warnings
 from dataclasses import dataclass, field
 from enum import Enum
 from typing import NamedTuple
@@ -12,7 +13,7 @@ import numpy as np
 import scipy.linalg
 from scipy.special import logsumexp
 
-from wam_mic._validate import finite_array, positive_scalar
+from wam_mic._validate import finite_array, positive_scalar, spd_matrix
 from wam_mic.errors import InputError
 
 _LOG_2PI = math.log(2.0 * math.pi)
@@ -20,21 +21,19 @@ _LOG_2PI = math.log(2.0 * math.pi)
 # component that loses all responsibility divides by a tiny number instead of by zero.
 _NK_FLOOR = 10.0 * np.finfo(float).eps
 _WEIGHT_SUM_TOL = 1e-8
-_KMEANS_ITERATIONS = 20
 
 
 class GMMInit(Enum):
-    """How EM is seeded: both give a hard partition of the samples, turned into the initial
-    weights, means and covariances by one M-step."""
+    """How EM is started: a hard partition of the samples, turned into the initial weights,
+    means and covariances by one M-step (:meth:`GaussianMixture.initial`)."""
 
     KMEANS_PLUSPLUS = "kmeans++"
-    """k-means++ seeding (first centre uniform, each next one drawn with probability
-    proportional to the squared distance to the nearest chosen centre), then Lloyd iterations
-    until the partition stops changing (at most 20). Uses the random generator."""
+    """k-means clusters: scikit-learn's ``KMeans`` (one run of k-means++ seeding, then Lloyd
+    iterations to convergence). The only initialisation that uses ``seed``."""
     TIME_BASED = "time_based"
     """Calinon's time-based seeding: each sequence of consecutive samples (see ``lengths``) is
     cut into ``n_components`` segments of equal duration, and segment ``k`` of every sequence
-    seeds component ``k``. Deterministic; suited to trajectories."""
+    seeds component ``k``. Deterministic (``seed`` is unused); suited to trajectories."""
 
 
 class Conditional(NamedTuple):
@@ -101,9 +100,9 @@ class GaussianMixture:
                 f"covariances: expected shape ({n_components}, {dim}, {dim}), "
                 f"got {covariances.shape}"
             )
-        chol = np.empty_like(covariances)
         for k in range(n_components):
-            chol[k] = _cholesky(covariances[k], f"covariances[{k}]")
+            spd_matrix(covariances[k], f"covariances[{k}]", dim)
+        chol = np.linalg.cholesky(covariances)
         for name, value in (("weights", weights), ("means", means), ("covariances", covariances)):
             value.setflags(write=False)
             object.__setattr__(self, name, value)
@@ -146,7 +145,7 @@ class GaussianMixture:
         if init is GMMInit.TIME_BASED:
             labels = _time_based_labels(X.shape[0], n_components, lengths)
         else:
-            labels = _kmeans_plusplus_labels(X, n_components, np.random.default_rng(seed))
+            labels = _kmeans_labels(X, n_components, seed)
         resp = np.zeros((X.shape[0], n_components))
         resp[np.arange(X.shape[0]), labels] = 1.0
         weights, means, covariances = _m_step(X, resp, reg_covar)
@@ -169,25 +168,28 @@ class GaussianMixture:
     ) -> GaussianMixture:
         """Fit a mixture of ``n_components`` full-covariance Gaussians to ``X`` by EM.
 
-        Starts from :meth:`initial`. Each iteration is an E-step (responsibilities, in log
-        space) on the current parameters followed by an M-step; EM stops when the mean
-        log-likelihood per sample, evaluated in the E-step, changes by less than ``tol`` from
-        the previous iteration's, or after ``max_iter`` iterations. This is scikit-learn's
-        loop, so from the same start both take the same steps.
+        EM is scikit-learn's (``sklearn.mixture.GaussianMixture``), started from
+        :meth:`initial` through its ``weights_init``, ``means_init`` and ``precisions_init``.
+        Each iteration is an E-step (responsibilities, in log space) on the current parameters
+        followed by an M-step that adds ``reg_covar`` to every covariance's diagonal; EM stops
+        when the mean log-likelihood per sample, evaluated in the E-step, changes by less than
+        ``tol`` from the previous iteration's, or after ``max_iter`` iterations.
 
         Args:
-            X: data, shape (N, D), N >= n_components.
+            X: data, shape (N, D), N >= n_components and N >= 2.
             n_components: number of components ``K`` >= 1.
-            init: the seeding, :class:`GMMInit`.
+            init: the start, :class:`GMMInit`.
             lengths: for ``GMMInit.TIME_BASED``, the lengths of the consecutive sequences
                 (demonstrations) that make up ``X``, summing to N; None for one sequence.
-            reg_covar: > 0, added to the diagonal of every covariance estimate (units of the
-                data squared). It keeps each ``Sigma_k`` positive definite when a component
-                collapses onto few samples, and bounds every conditional covariance of
-                :meth:`condition` from below by ``reg_covar I``.
+            reg_covar: > 0, added to the diagonal of every covariance estimate, the start's
+                included (units of the data squared). It keeps each ``Sigma_k`` positive
+                definite when a component collapses onto few samples, and bounds every
+                conditional covariance of :meth:`condition` from below by ``reg_covar I``.
             tol: > 0, convergence threshold on the change of the mean log-likelihood [nats].
             max_iter: >= 1, maximum number of EM iterations.
-            seed: seed or ``numpy.random.Generator`` for the k-means++ seeding.
+            seed: seed or ``numpy.random.Generator`` of the k-means start
+                (``GMMInit.KMEANS_PLUSPLUS``); the time-based start is deterministic and
+                ignores it. EM itself draws nothing.
 
         Returns:
             The fitted mixture, with ``log_likelihood`` the mean log-likelihood of ``X`` under
@@ -196,32 +198,49 @@ class GaussianMixture:
         Raises:
             InputError: bad data or arguments (the message names the field).
         """
+        # Imported here: scikit-learn takes longer to import than the rest of wam_mic.
+        from sklearn.exceptions import ConvergenceWarning
+        from sklearn.mixture import GaussianMixture as SklearnGaussianMixture
+
         tol = positive_scalar(tol, "tol")
         max_iter = _positive_int(max_iter, "max_iter")
         start = cls.initial(
             X, n_components, init=init, lengths=lengths, reg_covar=reg_covar, seed=seed
         )
         X = np.asarray(X, dtype=float)
-        reg_covar = float(reg_covar)
-        weights, means, covariances = start.weights, start.means, start.covariances
-        chol = start._chol
-        log_likelihood = -np.inf
-        converged = False
-        n_iter = 0
-        while n_iter < max_iter:
-            n_iter += 1
-            previous = log_likelihood
-            log_prob = _log_joint(X, weights, means, chol)
-            log_norm = logsumexp(log_prob, axis=1, keepdims=True)
-            log_likelihood = float(np.mean(log_norm))
-            weights, means, covariances = _m_step(X, np.exp(log_prob - log_norm), reg_covar)
-            chol = _cholesky_all(covariances)
-            if abs(log_likelihood - previous) < tol:
-                converged = True
-                break
-        final = float(np.mean(logsumexp(_log_joint(X, weights, means, chol), axis=1)))
+        if X.shape[0] < 2:
+            raise InputError("X: EM needs at least 2 samples")
+        inverse_chol = np.linalg.inv(start._chol)
+        em = SklearnGaussianMixture(
+            n_components=start.n_components,
+            covariance_type="full",
+            tol=tol,
+            reg_covar=float(reg_covar),
+            max_iter=max_iter,
+            n_init=1,
+            # The three *_init below replace whatever this draws; it is the cheapest to draw.
+            init_params="random_from_data",
+            random_state=0,
+            weights_init=start.weights,
+            means_init=start.means,
+            precisions_init=np.swapaxes(inverse_chol, 1, 2) @ inverse_chol,
+        )
+        with warnings.catch_warnings():
+            # Not converging within max_iter is reported by ``converged``, not by a warning.
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            em.fit(X)
+        weights, means = em.weights_, em.means_
+        covariances = 0.5 * (em.covariances_ + np.swapaxes(em.covariances_, 1, 2))
+        log_likelihood = np.mean(
+            logsumexp(_log_joint(X, weights, means, _cholesky_all(covariances)), axis=1)
+        )
         return cls(
-            weights, means, covariances, log_likelihood=final, n_iter=n_iter, converged=converged
+            weights,
+            means,
+            covariances,
+            log_likelihood=float(log_likelihood),
+            n_iter=int(em.n_iter_),
+            converged=bool(em.converged_),
         )
 
     # --------------------------------------------------------------- densities
@@ -387,7 +406,8 @@ def _log_joint(X: np.ndarray, weights, means, chol) -> np.ndarray:
 
 
 def _m_step(X: np.ndarray, resp: np.ndarray, reg_covar: float):
-    """Weights (K,), means (K, D) and covariances (K, D, D) from responsibilities (N, K)."""
+    """Weights (K,), means (K, D) and covariances (K, D, D) from responsibilities (N, K): the
+    M-step of scikit-learn's EM, applied once to the start's hard partition."""
     nk = resp.sum(axis=0) + _NK_FLOOR
     means = (resp.T @ X) / nk[:, None]
     covariances = np.empty((resp.shape[1], X.shape[1], X.shape[1]))
@@ -398,19 +418,6 @@ def _m_step(X: np.ndarray, resp: np.ndarray, reg_covar: float):
         covariances[k].flat[:: X.shape[1] + 1] += reg_covar
     weights = nk / nk.sum()
     return weights, means, covariances
-
-
-def _cholesky(matrix: np.ndarray, name: str) -> np.ndarray:
-    scale = max(float(np.max(np.abs(matrix))), np.finfo(float).tiny)
-    if np.max(np.abs(matrix - matrix.T)) > 1e-10 * scale:
-        raise InputError(f"{name}: not symmetric")
-    try:
-        return np.linalg.cholesky(matrix)
-    except np.linalg.LinAlgError:
-        eig_min = float(np.min(np.linalg.eigvalsh(0.5 * (matrix + matrix.T))))
-        raise InputError(
-            f"{name}: not positive definite (smallest eigenvalue {eig_min:.3g})"
-        ) from None
 
 
 def _cholesky_all(covariances: np.ndarray) -> np.ndarray:
@@ -479,33 +486,13 @@ def _time_based_labels(n_samples: int, n_components: int, lengths) -> np.ndarray
     return labels
 
 
-def _kmeans_plusplus_labels(X: np.ndarray, n_components: int, rng: np.random.Generator):
-    """Labels (N,) of k-means++ seeding followed by Lloyd iterations."""
-    n_samples = X.shape[0]
-    centres = [X[rng.integers(n_samples)]]
-    d2 = np.sum((X - centres[0]) ** 2, axis=1)
-    for _ in range(1, n_components):
-        total = d2.sum()
-        if total <= 0.0:
-            raise InputError(f"X: fewer than n_components = {n_components} distinct samples")
-        centres.append(X[rng.choice(n_samples, p=d2 / total)])
-        d2 = np.minimum(d2, np.sum((X - centres[-1]) ** 2, axis=1))
-    centres_arr = np.array(centres)
-    # Every centre is a sample at distance 0 from itself only, so no cluster starts empty.
-    labels = _nearest(X, centres_arr)
-    for _ in range(_KMEANS_ITERATIONS):
-        counts = np.bincount(labels, minlength=n_components)
-        if np.any(counts == 0):
-            break
-        centres_arr = np.stack([X[labels == k].mean(axis=0) for k in range(n_components)])
-        new_labels = _nearest(X, centres_arr)
-        if np.any(np.bincount(new_labels, minlength=n_components) == 0):
-            break  # keep the last partition without an empty cluster
-        if np.array_equal(new_labels, labels):
-            break
-        labels = new_labels
-    return labels
+def _kmeans_labels(X: np.ndarray, n_components: int, seed) -> np.ndarray:
+    """Labels (N,) of scikit-learn's k-means (k-means++ seeding, then Lloyd iterations)."""
+    from sklearn.cluster import KMeans
 
-
-def _nearest(X: np.ndarray, centres: np.ndarray) -> np.ndarray:
-    return np.argmin(np.sum((X[:, None, :] - centres[None]) ** 2, axis=2), axis=1)
+    if np.unique(X, axis=0).shape[0] < n_components:
+        raise InputError(f"X: fewer than n_components = {n_components} distinct samples")
+    # default_rng accepts an int, a Generator or None, as ``seed`` does; KMeans wants an int.
+    random_state = int(np.random.default_rng(seed).integers(2**32))
+    kmeans = KMeans(n_clusters=n_components, n_init=1, random_state=random_state).fit(X)
+    return kmeans.labels_
