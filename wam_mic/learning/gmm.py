@@ -45,18 +45,6 @@ class Conditional(NamedTuple):
     """Full conditional covariance, shape (D_out, D_out) or (M, D_out, D_out)."""
 
 
-@dataclass(frozen=True)
-class _ConditioningCache:
-    """The query-independent parts of conditioning on one set of input dimensions."""
-
-    input_indices: np.ndarray  # (D_in,)
-    output_indices: np.ndarray  # (D_out,)
-    chol_in: np.ndarray  # (K, D_in, D_in), lower Cholesky factors of Sigma_k^{II}
-    log_const: np.ndarray  # (K,), log w_k - log det L_k - D_in/2 log 2π
-    gain: np.ndarray  # (K, D_out, D_in), Sigma_k^{OI} (Sigma_k^{II})^-1
-    covariance_cond: np.ndarray  # (K, D_out, D_out), Sigma_k^{OO} - gain_k Sigma_k^{IO}
-
-
 @dataclass(frozen=True, eq=False)
 class GaussianMixture:
     """A Gaussian mixture ``p(x) = sum_k w_k N(x | mu_k, Sigma_k)`` in ``D`` dimensions.
@@ -293,8 +281,89 @@ class GaussianMixture:
             InputError: bad indices or query, or a query so far (|x_in| ~ 1e300) that the
                 conditional mean, which is affine in ``x_in``, overflows float64.
         """
-        cache = self._conditioning(input_indices)
-        n_in = cache.input_indices.size
+        return self.conditioner(input_indices).condition(x_in)
+
+    def conditioner(self, input_indices) -> Conditioner:
+        """The :class:`Conditioner` of ``input_indices`` (as for :meth:`condition`), built on
+        the first call and kept: the query-independent terms of GMR on those inputs."""
+        indices = _check_indices(input_indices, self.dim)
+        key = tuple(indices.tolist())
+        conditioner = self._cache.get(key)
+        if conditioner is None:
+            conditioner = self._cache[key] = Conditioner(self, indices)
+        return conditioner
+
+    # ---------------------------------------------------------------- internals
+
+    def _check_points(self, X, name: str) -> np.ndarray:
+        X = finite_array(X, name, ndim=2)
+        if X.shape[1] != self.dim:
+            raise InputError(f"{name}: expected {self.dim} columns, got {X.shape[1]}")
+        return X
+
+
+class Conditioner:
+    """GMR on one set of input dimensions of a :class:`GaussianMixture`, with every term that
+    does not depend on the query computed once.
+
+    Get one from :meth:`GaussianMixture.conditioner`. :meth:`condition` is the general path:
+    checked input, any batch, scaled so that no finite query overflows. :meth:`one` is the
+    per-tick path for a single query: the same formulas without the checks, in a dozen small
+    array operations on terms prepared here. The two agree to round-off (tests/test_gmm.py).
+    Immutable: every array is read-only.
+    """
+
+    def __init__(self, mixture: GaussianMixture, input_indices) -> None:
+        indices = _check_indices(input_indices, mixture.dim)
+        outputs = np.setdiff1d(np.arange(mixture.dim), indices)
+        n_in, n_out, K = indices.size, outputs.size, mixture.n_components
+        chol_in = np.empty((K, n_in, n_in))
+        gain = np.empty((K, n_out, n_in))
+        covariance_cond = np.empty((K, n_out, n_out))
+        whiten = np.empty((K, n_in, n_in))
+        log_det = np.empty(K)
+        for k in range(K):
+            sigma = mixture.covariances[k]
+            sigma_oi = sigma[np.ix_(outputs, indices)]
+            chol_in[k] = np.linalg.cholesky(sigma[np.ix_(indices, indices)])
+            gain[k] = scipy.linalg.cho_solve((chol_in[k], True), sigma_oi.T).T
+            schur = sigma[np.ix_(outputs, outputs)] - gain[k] @ sigma_oi.T
+            covariance_cond[k] = 0.5 * (schur + schur.T)
+            log_det[k] = np.sum(np.log(np.diag(chol_in[k])))
+            whiten[k] = scipy.linalg.solve_triangular(chol_in[k], np.eye(n_in), lower=True)
+        self.input_indices = indices
+        """The conditioned dimensions, shape (D_in,)."""
+        self.output_indices = outputs
+        """The predicted dimensions, the others in increasing order, shape (D_out,)."""
+        self.means_in = mixture.means[:, indices]
+        """``mu_k^I``, shape (K, D_in)."""
+        self.means_out = mixture.means[:, outputs]
+        """``mu_k^O``, shape (K, D_out)."""
+        self.chol_in = chol_in
+        """Lower Cholesky factors ``L_k`` of ``Sigma_k^{II}``, shape (K, D_in, D_in)."""
+        self.log_const = np.log(mixture.weights) - log_det - 0.5 * n_in * _LOG_2PI
+        """``log w_k - log det L_k - D_in/2 log 2 pi``, shape (K,)."""
+        self.gain = gain
+        """``Sigma_k^{OI} (Sigma_k^{II})^-1``, shape (K, D_out, D_in)."""
+        self.covariance_cond = covariance_cond
+        """``Sigma_k^{O|I} = Sigma_k^{OO} - gain_k Sigma_k^{IO}``, shape (K, D_out, D_out)."""
+        # For one(): [L_k^-1; gain_k] stacked, so one batched product of (x - mu_k^I) gives
+        # the whitened differences and the component means' offsets together.
+        self._whiten_gain = np.concatenate([whiten, gain], axis=1)
+        self._covariance_cond_flat = covariance_cond.reshape(K, n_out * n_out)
+        # Within this distance of every mu_k^I (data units), no product in one() can exceed
+        # ~1e200, so none overflows; farther queries (~1e97 m for mm-scale covariances) take
+        # the scaled path.
+        self.fast_limit = 1e100 / max(1.0, float(np.max(np.abs(self._whiten_gain))))
+        """Largest ``max |x_in - mu_k^I|`` that :meth:`one` computes itself, data units."""
+        for value in vars(self).values():
+            if isinstance(value, np.ndarray):
+                value.setflags(write=False)
+
+    def condition(self, x_in) -> Conditional:
+        """:meth:`GaussianMixture.condition` on these inputs: ``x_in`` of shape (D_in,) or
+        (M, D_in), checked; raises :class:`InputError` as that method does."""
+        n_in = self.input_indices.size
         x = finite_array(x_in, "x_in", ndim=(1, 2))
         single = x.ndim == 1
         x = np.atleast_2d(x)
@@ -304,14 +373,14 @@ class GaussianMixture:
             )
         if x.shape[0] == 0:
             raise InputError("x_in: the batch of queries is empty")
-        diff = x[:, None, :] - self.means[None][:, :, cache.input_indices]  # (M, K, D_in)
-        log_prob = cache.log_const - 0.5 * _squared_mahalanobis(diff, cache.chol_in)
+        diff = x[:, None, :] - self.means_in[None]  # (M, K, D_in)
+        log_prob = self.log_const - 0.5 * _squared_mahalanobis(diff, self.chol_in)
         log_h = log_prob - logsumexp(log_prob, axis=1, keepdims=True)
         h = np.exp(log_h)  # (M, K), rows sum to 1
-        mean_k = self.means[:, cache.output_indices] + np.einsum("koi,mki->mko", cache.gain, diff)
+        mean_k = self.means_out + np.einsum("koi,mki->mko", self.gain, diff)
         mean = np.einsum("mk,mko->mo", h, mean_k)
         deviation = np.sqrt(h)[:, :, None] * (mean_k - mean[:, None, :])
-        covariance = np.einsum("mk,kij->mij", h, cache.covariance_cond) + np.einsum(
+        covariance = np.einsum("mk,kij->mij", h, self.covariance_cond) + np.einsum(
             "mki,mkj->mij", deviation, deviation
         )
         covariance = 0.5 * (covariance + np.swapaxes(covariance, 1, 2))
@@ -326,40 +395,36 @@ class GaussianMixture:
             return Conditional(mean[0], covariance[0])
         return Conditional(mean, covariance)
 
-    # ---------------------------------------------------------------- internals
+    def one(self, x_in: np.ndarray) -> Conditional:
+        """GMR at one query, the per-tick path: ``x_in`` a float array of shape (D_in,), not
+        checked (a batch or a wrong length gives a wrong result or a NumPy error).
 
-    def _check_points(self, X, name: str) -> np.ndarray:
-        X = finite_array(X, name, ndim=2)
-        if X.shape[1] != self.dim:
-            raise InputError(f"{name}: expected {self.dim} columns, got {X.shape[1]}")
-        return X
+        The formulas of :meth:`GaussianMixture.condition`, with the Mahalanobis terms as
+        ``|L_k^-1 (x - mu_k^I)|^2`` by the inverse factors prepared on construction, and
+        without scaling. A query farther than :attr:`fast_limit` from some ``mu_k^I``, or
+        one holding a NaN, is handed to :meth:`condition`, which computes it robustly or
+        raises.
 
-    def _conditioning(self, input_indices) -> _ConditioningCache:
-        """The query-independent conditioning terms for ``input_indices``, computed once."""
-        indices = _check_indices(input_indices, self.dim)
-        key = tuple(indices.tolist())
-        cache = self._cache.get(key)
-        if cache is not None:
-            return cache
-        outputs = np.setdiff1d(np.arange(self.dim), indices)
-        n_in = indices.size
-        K = self.n_components
-        chol_in = np.empty((K, n_in, n_in))
-        gain = np.empty((K, outputs.size, n_in))
-        covariance_cond = np.empty((K, outputs.size, outputs.size))
-        log_det = np.empty(K)
-        for k in range(K):
-            sigma = self.covariances[k]
-            sigma_oi = sigma[np.ix_(outputs, indices)]
-            chol_in[k] = np.linalg.cholesky(sigma[np.ix_(indices, indices)])
-            gain[k] = scipy.linalg.cho_solve((chol_in[k], True), sigma_oi.T).T
-            schur = sigma[np.ix_(outputs, outputs)] - gain[k] @ sigma_oi.T
-            covariance_cond[k] = 0.5 * (schur + schur.T)
-            log_det[k] = np.sum(np.log(np.diag(chol_in[k])))
-        log_const = np.log(self.weights) - log_det - 0.5 * n_in * _LOG_2PI
-        cache = _ConditioningCache(indices, outputs, chol_in, log_const, gain, covariance_cond)
-        self._cache[key] = cache
-        return cache
+        Returns:
+            ``Conditional(mean, covariance)``, shapes (D_out,) and (D_out, D_out).
+        """
+        diff = x_in - self.means_in  # (K, D_in)
+        if not np.abs(diff).max() <= self.fast_limit:  # also false for a NaN
+            return self.condition(x_in)
+        n_in = diff.shape[1]
+        y = np.matmul(self._whiten_gain, diff[:, :, None])[:, :, 0]  # (K, D_in + D_out)
+        z = y[:, :n_in]
+        log_prob = self.log_const - 0.5 * np.einsum("ki,ki->k", z, z)
+        h = np.exp(log_prob - log_prob.max())
+        h /= h.sum()
+        mean_k = self.means_out + y[:, n_in:]
+        mean = h @ mean_k
+        deviation = mean_k - mean
+        n_out = mean.shape[0]
+        covariance = (h @ self._covariance_cond_flat).reshape(n_out, n_out) + (
+            deviation.T * h
+        ) @ deviation
+        return Conditional(mean, 0.5 * (covariance + covariance.T))
 
 
 # ---------------------------------------------------------------------- helpers
