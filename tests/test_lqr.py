@@ -14,6 +14,8 @@ from wam_mic import (
     solve_lqr,
 )
 from wam_mic.gains import double_integrator, lqr_gains_diagonal
+from wam_mic.gains import lqr as lqr_module
+from wam_mic.gains.lqr import LQRSolver
 
 
 def _random_spd(rng, n):
@@ -160,3 +162,55 @@ def test_general_solution_equals_scipy_over_wide_scales(seed):
     K_P, K_V = lqr_gains(Q, R)
     K_P_ref, K_V_ref, _ = _scipy_gains(Q, R)
     assert _rel_err(np.hstack([K_P, K_V]), np.hstack([K_P_ref, K_V_ref])) < 1e-8
+
+
+def _ill_conditioned_spd(rng, n, decades):
+    """A random SPD matrix with eigenvalues spread log-uniformly over ``decades``, like the
+    GMR baseline's ``Q = Sigma^-1`` (variances from 1e-6 m^2 to 1e-1 m^2)."""
+    V = np.linalg.qr(rng.normal(size=(n, n)))[0]
+    Q = (V * 10.0 ** rng.uniform(0, decades, n)) @ V.T
+    return 0.5 * (Q + Q.T)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_solver_for_a_fixed_R_equals_scipy(seed):
+    """LQRSolver (the path of the GMR policy's every tick, and of solve_lqr) against scipy's
+    QZ method. Both are backward stable; on these penalties they agree to ~1e-11, and 1e-8
+    leaves room for another LAPACK or CPU without hiding a lost digit group (an unbalanced
+    Hamiltonian loses ~1e-8 at Q ~ 1e6)."""
+    rng = np.random.default_rng(200 + seed)
+    R = _random_spd(rng, 3) * 10.0 ** rng.uniform(-2, 4)
+    solver = LQRSolver(R)
+    for Q in (_random_spd(rng, 6) * 10.0 ** rng.uniform(-3, 7), _ill_conditioned_spd(rng, 6, 6)):
+        K_P_ref, K_V_ref, P_ref = _scipy_gains(Q, R)
+        K_P, K_V = solver.gains(Q)
+        assert _rel_err(np.hstack([K_P, K_V]), np.hstack([K_P_ref, K_V_ref])) < 1e-8
+        solution = solver.solve(Q)
+        assert _rel_err(solution.P, P_ref) < 1e-8
+        np.testing.assert_array_equal(
+            np.hstack([solution.K_P, solution.K_V]), np.hstack([K_P, K_V])
+        )
+
+
+def test_solver_falls_back_to_scipy_when_the_schur_ordering_fails(monkeypatch):
+    """If the ordered Schur form does not give six stable eigenvalues, scipy's solver answers."""
+    rng = np.random.default_rng(3)
+    Q, R = _random_spd(rng, 6), _random_spd(rng, 3)
+    monkeypatch.setattr(lqr_module, "_stable", lambda real, imag: False)
+    calls = []
+    care = scipy.linalg.solve_continuous_are
+
+    def counted(*args):
+        calls.append(args)
+        return care(*args)
+
+    monkeypatch.setattr(scipy.linalg, "solve_continuous_are", counted)
+    K_P, K_V = LQRSolver(R).gains(Q)
+    assert len(calls) == 1
+    K_P_ref, K_V_ref, _ = _scipy_gains(Q, R)
+    assert _rel_err(np.hstack([K_P, K_V]), np.hstack([K_P_ref, K_V_ref])) < 1e-9
+
+
+def test_solver_checks_R_once():
+    with pytest.raises(NotSPDError, match="R: not positive definite"):
+        LQRSolver(np.diag([1.0, -1.0, 1.0]))

@@ -14,6 +14,7 @@ from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg
+from scipy.linalg import lapack
 
 from wam_mic._validate import finite_array, positive_scalar, spd_matrix
 from wam_mic.errors import InputError, NotSPDError
@@ -83,8 +84,9 @@ def solve_lqr(Q, R) -> LQRSolution:
     """Infinite-horizon continuous LQR of Eq. (4) on the double integrator of Eq. (1).
 
     Uses the exact per-axis closed form when ``Q`` and ``R`` are both diagonal and the general
-    algebraic Riccati solution otherwise (the Hamiltonian's stable subspace, checked by its
-    residual, with ``scipy.linalg.solve_continuous_are`` as the fallback).
+    algebraic Riccati solution otherwise (:class:`LQRSolver`: the Hamiltonian's stable
+    subspace, checked by its residual, with ``scipy.linalg.solve_continuous_are`` as the
+    fallback).
 
     Args:
         Q: state penalty, shape (6, 6), symmetric positive definite.
@@ -92,6 +94,7 @@ def solve_lqr(Q, R) -> LQRSolution:
 
     Raises:
         NotSPDError: ``Q`` or ``R`` is not symmetric positive definite.
+        InputError: the solution does not stabilise the closed loop (a failed solve).
     """
     Q = spd_matrix(Q, "Q", N_STATE)
     R = spd_matrix(R, "R", N_DOF)
@@ -104,43 +107,91 @@ def solve_lqr(Q, R) -> LQRSolution:
         p22 = r * k_V
         P = np.block([[np.diag(p12 * p22 / r), np.diag(p12)], [np.diag(p12), np.diag(p22)]])
         return LQRSolution(np.diag(k_P), np.diag(k_V), P)
+    solution = LQRSolver(R).solve(Q)
     A, B = double_integrator()
-    P = _care_hamiltonian(A, B, Q, R)
-    K = np.linalg.solve(R, B.T @ P)
-    closed_loop = A - B @ K
+    closed_loop = A - B @ np.hstack([solution.K_P, solution.K_V])
     if not np.all(np.linalg.eigvals(closed_loop).real < 0.0):
         raise InputError("Q, R: the Riccati solution does not stabilise the closed loop")
-    return LQRSolution(K[:, :N_DOF], K[:, N_DOF:], P)
+    return solution
 
 
-def _care_hamiltonian(A, B, Q, R) -> np.ndarray:
-    """Stabilising solution of the continuous algebraic Riccati equation.
+def _stable(real: float, imag: float) -> bool:
+    """LAPACK ``dgees`` selection: the eigenvalues of negative real part go first."""
+    return real < 0.0
 
-    From the stable invariant subspace ``[U1; U2]`` of the Hamiltonian
-    ``H = [[A, -B R^-1 B'], [-Q, -A']]``, ``P = U2 U1^-1``, by one 12x12 eigendecomposition,
-    which is cheaper than ``scipy.linalg.solve_continuous_are`` (an ordered Schur method) on
-    this small system (``python -m wam_mic.experiments.benchmark`` measures both). Where the
-    eigenvectors are ill-conditioned, the Riccati residual shows it and the Schur method is
-    used instead.
+
+class LQRSolver:
+    """The general LQR of :func:`solve_lqr` for one fixed ``R`` and any number of ``Q``.
+
+    Everything that depends on ``R`` alone (``R^-1``, the constant blocks of the Hamiltonian)
+    is computed once, and :meth:`gains` does not check ``Q``, so that a policy can call it on
+    every tick. The Riccati solution is ``P = U2 U1^-1`` from the stable invariant subspace
+    ``[U1; U2]`` of the Hamiltonian ``H = [[A, -B R^-1 B'], [-Q, -A']]`` (12x12): LAPACK's
+    real Schur form ordered stable-first (``dgees``), after a diagonal balancing of ``H``
+    (``dgebal``) without which a ``Q`` of 1e6 loses half the digits. It is accepted when
+    exactly six eigenvalues are stable and the Riccati residual is within 1e-10 of its
+    largest term; otherwise ``scipy.linalg.solve_continuous_are`` (QZ) is used. Six stable
+    eigenvalues of ``H`` are the closed-loop poles, so an accepted ``P`` stabilises.
     """
-    n = A.shape[0]
-    G = B @ np.linalg.solve(R, B.T)
-    H = np.block([[A, -G], [-Q, -A.T]])
-    eigenvalues, V = np.linalg.eig(H)
-    stable = np.argsort(eigenvalues.real)[:n]
-    U1, U2 = V[:n, stable], V[n:, stable]
-    try:
-        P = np.linalg.solve(U1.T, U2.T).T.real
-    except np.linalg.LinAlgError:
-        P = None
-    if P is not None:
-        P = 0.5 * (P + P.T)
-        residual = A.T @ P + P @ A - P @ G @ P + Q
-        scale = np.abs(Q).max() + np.abs(A.T @ P).max() + np.abs(P @ G @ P).max()
-        if np.all(np.isfinite(P)) and np.abs(residual).max() <= 1e-10 * scale:
-            return P
-    P = scipy.linalg.solve_continuous_are(A, B, Q, R)
-    return 0.5 * (P + P.T)
+
+    def __init__(self, R) -> None:
+        R = spd_matrix(R, "R", N_DOF)
+        self.R = 0.5 * (R + R.T)
+        """The effort penalty, shape (3, 3), symmetric positive definite [s^4/m^2]."""
+        R_inv = np.linalg.inv(self.R)
+        self._R_inv = 0.5 * (R_inv + R_inv.T)
+        A, B = double_integrator()
+        self._hamiltonian = np.block(
+            [[A, -B @ self._R_inv @ B.T], [np.zeros((N_STATE, N_STATE)), -A.T]]
+        )
+        for value in (self.R, self._R_inv, self._hamiltonian):
+            value.setflags(write=False)
+
+    def gains(self, Q) -> tuple[np.ndarray, np.ndarray]:
+        """``(K_P, K_V)``, each (3, 3), for a state penalty ``Q`` (6, 6) that the caller
+        guarantees symmetric positive definite (unchecked: use :func:`lqr_gains` otherwise)."""
+        K = self._R_inv @ self._riccati(Q)[N_DOF:]  # R^-1 B' P: B' P is P's velocity rows
+        return K[:, :N_DOF], K[:, N_DOF:]
+
+    def solve(self, Q) -> LQRSolution:
+        """The :class:`LQRSolution` for an unchecked ``Q``, as for :meth:`gains`."""
+        P = self._riccati(Q)
+        K = self._R_inv @ P[N_DOF:]
+        return LQRSolution(K[:, :N_DOF], K[:, N_DOF:], P)
+
+    def _riccati(self, Q: np.ndarray) -> np.ndarray:
+        """The stabilising solution ``P`` (6, 6) of ``A'P + PA - P B R^-1 B' P + Q = 0``."""
+        H = self._hamiltonian.copy()
+        np.negative(Q, out=H[N_STATE:, :N_STATE])
+        balanced, _, _, scale, info = lapack.dgebal(H, permute=0, scale=1, overwrite_a=1)
+        _, n_stable, _, _, Z, _, info_schur = lapack.dgees(
+            _stable, balanced, sort_t=1, overwrite_a=1
+        )
+        if info == 0 and info_schur == 0 and n_stable == N_STATE:
+            # The subspace of H is D Z[:, :6], with D = diag(scale) the balancing.
+            U1 = Z[:N_STATE, :N_STATE] * scale[:N_STATE, None]
+            U2 = Z[N_STATE:, :N_STATE] * scale[N_STATE:, None]
+            _, _, P_T, info = lapack.dgesv(U1.T, U2.T)  # U1' P' = U2'
+            if info == 0:
+                P = 0.5 * (P_T + P_T.T)
+                if self._residual_is_small(P, Q):
+                    return P
+        A, B = double_integrator()
+        P = scipy.linalg.solve_continuous_are(A, B, Q, self.R)
+        return 0.5 * (P + P.T)
+
+    def _residual_is_small(self, P: np.ndarray, Q: np.ndarray) -> bool:
+        """Whether ``|A'P + PA - PGP + Q| <= 1e-10 max(|Q|, |PGP|)`` (max norms; False for
+        NaN), ``G = B R^-1 B'``; at the solution ``A'P + PA = PGP - Q`` is no larger."""
+        PB = P[:, N_DOF:]
+        PGP = PB @ self._R_inv @ PB.T
+        # A'P + PA for A = [[0, I], [0, 0]]: P11 in the off-diagonal blocks, P12 + P21 below.
+        residual = Q - PGP
+        residual[:N_DOF, N_DOF:] += P[:N_DOF, :N_DOF]
+        residual[N_DOF:, :N_DOF] += P[:N_DOF, :N_DOF]
+        residual[N_DOF:, N_DOF:] += P[:N_DOF, N_DOF:] + P[N_DOF:, :N_DOF]
+        bound = 1e-10 * max(np.abs(Q).max(), np.abs(PGP).max())
+        return bool(np.abs(residual).max() <= bound)
 
 
 def lqr_gains(Q, R) -> tuple[np.ndarray, np.ndarray]:
