@@ -86,6 +86,11 @@ def test_bad_files_name_the_file_and_field(tmp_path):
     (tmp_path / "junk.npz").write_bytes(b"not a zip")
     with pytest.raises(InputError, match=r"junk\.npz: not a readable NPZ"):
         load_demonstration(tmp_path / "junk.npz")
+    whole = demo.save(tmp_path / "whole.npz").read_bytes()
+    for name, content in (("empty", b""), ("truncated", whole[: len(whole) // 2])):
+        (tmp_path / f"{name}.npz").write_bytes(content)
+        with pytest.raises(InputError, match=rf"{name}\.npz: not a readable NPZ"):
+            load_demonstration(tmp_path / f"{name}.npz")
     (tmp_path / "bad.csv").write_text("t,a,b\n1,2,3\n")
     with pytest.raises(InputError, match=r"bad\.csv: header must be"):
         load_demonstration(tmp_path / "bad.csv")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
@@ -10,7 +11,33 @@ from tqdm import tqdm
 
 from wam_mic.errors import InputError
 
-EXIT_OK, EXIT_BAD_INPUT = 0, 2
+EXIT_OK, EXIT_BAD_INPUT, EXIT_DEGRADED = 0, 2, 3
+EXIT_SIGINT, EXIT_SIGTERM = 130, 143  # 128 + the signal's number, as a shell reports it
+
+
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread like SIGINT's KeyboardInterrupt (a BaseException,
+    so that no ``except Exception`` swallows it)."""
+
+
+def _on_sigterm(signum, frame) -> None:
+    raise Terminated
+
+
+class _Clock:
+    """Where the run is: its simulated duration once planned, and the fraction done."""
+
+    def __init__(self) -> None:
+        self.duration: float | None = None
+        self.fraction = 0.0
+
+    def __str__(self) -> str:
+        if self.duration is None:
+            return "before the simulation started"
+        return f"at t = {self.fraction * self.duration:.2f} s of {self.duration:.2f} s"
+
+
+_clock = _Clock()
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -35,6 +62,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--rate", type=float, default=100.0, help="recording samples per simulated second [Hz]"
+    )
+    run.add_argument(
+        "--allow-long",
+        action="store_true",
+        help="lift the bound on ticks and log memory (see wam_mic.experiments.run.MAX_TICKS)",
     )
 
     view = commands.add_parser("view", help="open a recording in the Rerun viewer")
@@ -64,6 +96,8 @@ def _parser() -> argparse.ArgumentParser:
 
 def _run(args) -> int:
     from wam_mic.experiments import load_scenario, run, write_outputs
+    from wam_mic.experiments.output_dir import OutputFolder
+    from wam_mic.experiments.run import MAX_TICKS
     from wam_mic.review import stream, write_figures, write_recording, write_video
 
     scenario = load_scenario(args.scenario)
@@ -74,35 +108,60 @@ def _run(args) -> int:
     if args.video and scenario.plant.kind != "wam":
         raise InputError("--video: only WAM runs have a scene to render")
     out_dir = args.out or Path("runs") / scenario.name
-    viewer = live = None
-    if args.spawn:
-        from wam_mic.review import spawn_viewer
-        from wam_mic.review.live import LiveStream
+    with OutputFolder(out_dir) as folder:
+        viewer = live = None
+        if args.spawn:
+            from wam_mic.review import spawn_viewer
+            from wam_mic.review.live import LiveStream
 
-        viewer = spawn_viewer()
-        if viewer.web_url:
-            print(f"  Rerun web viewer: {viewer.web_url}")
-        if scenario.plant.kind == "wam":  # the unit mass runs in batch: sent when done
-            live = LiveStream(viewer.grpc_url, name=scenario.name)
-    # tqdm's delay keeps runs shorter than a second free of a bar.
-    with tqdm(total=100, desc=scenario.name, unit="%", delay=1.0, leave=False, disable=None) as bar:
+            viewer = spawn_viewer()
+            if viewer.web_url:
+                print(f"  Rerun web viewer: {viewer.web_url}")
+            if scenario.plant.kind == "wam":  # the unit mass runs in batch: sent when done
+                live = LiveStream(viewer.grpc_url, name=scenario.name)
+        # tqdm's delay keeps runs shorter than a second free of a bar.
+        with tqdm(
+            total=100, desc=scenario.name, unit="%", delay=1.0, leave=False, disable=None
+        ) as bar:
 
-        def progress(fraction: float) -> None:
-            bar.update(round(100 * fraction) - bar.n)
+            def progress(fraction: float) -> None:
+                _clock.fraction = fraction
+                bar.update(round(100 * fraction) - bar.n)
 
-        result = run(scenario, seed=args.seed, progress=progress, monitor=live)
-    if live is not None:
-        live.close()
-    write_outputs(result, out_dir)
-    figures = write_figures(result, out_dir / "figures")
-    video = write_video(result, out_dir / "side.mp4") if args.video else None
-    if not args.no_recording:
-        write_recording(result, out_dir / "recording.rrd", rate=args.rate, video=video)
-    if viewer is not None:
-        stream(result, rate=args.rate, viewer=viewer, video=video)
+            def planned(duration: float, ticks: int) -> None:
+                _clock.duration = duration
+
+            result = run(
+                scenario,
+                seed=args.seed,
+                progress=progress,
+                monitor=live,
+                planned=planned,
+                max_ticks=None if args.allow_long else MAX_TICKS,
+            )
+        if live is not None:
+            live.close()
+        write_outputs(result, folder.path)
+        figures = write_figures(result, folder.path / "figures")
+        video = write_video(result, folder.path / "side.mp4") if args.video else None
+        if not args.no_recording:
+            write_recording(result, folder.path / "recording.rrd", rate=args.rate, video=video)
+        if viewer is not None:
+            stream(result, rate=args.rate, viewer=viewer, video=video)
+        folder.commit()
+    _report(result, out_dir, figures, video is not None, not args.no_recording)
+    status = result.summary.get("status", "ok")
+    if status != "ok":
+        reasons = "; ".join(result.summary.get("status_reasons", []))
+        print(f"wam-mic: run {status}: {reasons}", file=sys.stderr)
+        return EXIT_DEGRADED
+    return EXIT_OK
+
+
+def _report(result, out_dir: Path, figures, video: bool, recording: bool) -> None:
     s = result.summary
     print(
-        f"{scenario.name}: {s['ticks']} ticks, {s['simulated_time_s']:.2f} s simulated "
+        f"{s['scenario']}: {s['ticks']} ticks, {s['simulated_time_s']:.2f} s simulated "
         f"in {s['wall_time_s']:.2f} s (real-time factor {s['real_time_factor']:.1f})"
     )
     if s["tracking"]:
@@ -121,9 +180,12 @@ def _run(args) -> int:
     )
     for i, pulse in enumerate(s["perturbations"]):
         dev = pulse["max_deviation_m"]
+        recovery = pulse.get("recovery_s")
+        back = "never back within 1 cm" if recovery is None else f"back in {recovery:.2f} s"
         print(
             f"  perturbation {i + 1} at {pulse['start_s']:.2f} s: max deviation "
             + ", ".join(f"{axis} {1e3 * dev[axis]:.1f} mm" for axis in ("x1", "x2", "x3"))
+            + (f"; {back}" if "recovery_s" in pulse else "")
         )
     for policy, points in s["uncertainty"]["points"].items():
         print(
@@ -131,13 +193,12 @@ def _run(args) -> int:
             + ", ".join(f"{p['name']} {p['stiffness']['x2']:.3g}" for p in points)
             + " N/m"
         )
-    written = ["summary.json", *(f"figures/{p.name}" for p in figures)]
-    if video is not None:
+    written = ["summary.json", "scenario.toml", *(f"figures/{p.name}" for p in figures)]
+    if video:
         written.append("side.mp4")
-    if not args.no_recording:
+    if recording:
         written.append("recording.rrd")
     print(f"  wrote into {out_dir}: {', '.join(written)}")
-    return EXIT_OK
 
 
 def _list(args) -> int:
@@ -186,13 +247,23 @@ def _view(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point; returns the exit code (0 success, 2 bad input)."""
+    """Entry point; returns the exit code: 0 success, 2 bad input, 3 a run that went wrong
+    (its summary says why), 130 on SIGINT and 143 on SIGTERM (nothing written)."""
     args = _parser().parse_args(argv)
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return {"run": _run, "list": _list, "demos": _demos, "view": _view}[args.command](args)
     except InputError as exc:
         print(f"wam-mic: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"wam-mic: interrupted {_clock}; nothing written", file=sys.stderr)
+        return EXIT_SIGINT
+    except Terminated:
+        print(f"wam-mic: terminated {_clock}; nothing written", file=sys.stderr)
+        return EXIT_SIGTERM
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def entry_point() -> None:

@@ -20,6 +20,7 @@ with the header ``time,hand_1,hand_2,hand_3,x_1,x_2,x_3,xd_1,xd_2,xd_3`` is impo
 from __future__ import annotations
 
 import os
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -107,8 +108,9 @@ def load_demonstration(path: str | os.PathLike) -> Demonstration:
             meta = str(data["meta"]) if "meta" in data else ""
     except InputError:
         raise
-    except (OSError, ValueError) as exc:
-        raise InputError(f"{path}: not a readable NPZ demonstration ({exc})") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        reason = str(exc) or type(exc).__name__
+        raise InputError(f"{path}: not a readable NPZ demonstration ({reason})") from None
     validate_arrays(**arrays, source=str(path))
     return Demonstration(**arrays, meta=meta)
 

@@ -16,6 +16,7 @@ import numpy as np
 
 from wam_mic.assets import portable_path
 from wam_mic.demos.format import Demonstration, load_demonstration
+from wam_mic.errors import InputError
 from wam_mic.experiments import metrics
 from wam_mic.experiments.scenario import Scenario
 from wam_mic.policy.command import ImpedanceCommand
@@ -29,6 +30,16 @@ from wam_mic.sim.pointmass import simulate_pointmass
 
 Progress = Callable[[float], None]
 """Called with the fraction of the run done, in [0, 1]."""
+
+MAX_TICKS = 2_000_000
+"""Default bound on a run's ticks (2000 s at 1 kHz): its per-tick log takes about
+:data:`LOG_BYTES_PER_TICK` bytes, 1.2 GB at the bound. ``run(max_ticks=None)`` (the CLI's
+``--allow-long``) lifts it."""
+
+LOG_BYTES_PER_TICK = 8 * 75
+"""Float64 values logged per WAM tick: q, qd, tau (7 each), x, xd, u, f_ext, hand (3 each),
+the bag's pose (7), the command's x_des, xd_des (3 each), K_P, K_V (9 each), variance (6),
+energy (3), saturation."""
 
 
 @dataclass(frozen=True)
@@ -215,12 +226,18 @@ def run(
     seed: int | None = None,
     progress: Progress | None = None,
     monitor=None,
+    planned: Callable[[float, int], None] | None = None,
+    max_ticks: int | None = MAX_TICKS,
 ) -> RunResult:
     """Run ``scenario``; ``seed`` overrides the scenario's; ``monitor`` watches a WAM run as it
     goes (see :func:`wam_mic.sim.wam.simulate_wam`; a unit-mass run takes none).
 
+    ``planned(duration, ticks)`` is called once the run's length is known, before it is
+    simulated. ``max_ticks`` bounds the run's ticks (``None``: no bound).
+
     Raises:
-        InputError: a demonstration file is missing or invalid.
+        InputError: a demonstration file is missing or invalid; a pulse or tracker fault
+            starts after the run ends; the run would pass ``max_ticks``.
     """
     if seed is not None:
         scenario = dataclasses.replace(scenario, seed=seed)
@@ -237,7 +254,10 @@ def run(
     pulses = [ForcePulse(p.start, p.duration, np.asarray(p.force)) for p in scenario.perturbations]
     dt = scenario.plant.dt
     duration = hand.duration if scenario.duration is None else scenario.duration
+    _check_fits(scenario, duration, dt, max_ticks)
     ticks = np.arange(round(duration / dt) + 1) * dt
+    if planned is not None:
+        planned(float(ticks[-1]), len(ticks))
     tracked = tracker(scenario).track(ticks, hand, random_streams(seed)["tracker"])
     guarded = TrackingLossGuard(
         policy, far_field_command(gp), loss_ramp=scenario.sensor.loss_ramp, dt=dt
@@ -245,10 +265,14 @@ def run(
     started = _time.perf_counter()
     if scenario.plant.kind == "pointmass":
         log = simulate_pointmass(
-            guarded, hand, dt=dt, duration=duration, perturbations=pulses, tracked=tracked
+            guarded,
+            hand,
+            dt=dt,
+            duration=duration,
+            perturbations=pulses,
+            tracked=tracked,
+            progress=progress,
         )
-        if progress is not None:
-            progress(1.0)
     else:
         # Imported here: the unit-mass runs need neither MuJoCo nor Pinocchio.
         from wam_mic.control.impedance import ControlMode
@@ -277,6 +301,28 @@ def run(
     summary = _summary(scenario, seed, log, reference, probes, pulses, wall_time)
     summary["tracker"] = {"lost_ticks": guarded.lost_ticks}
     return RunResult(scenario, log, reference, demos, policy, points, summary)
+
+
+def _check_fits(scenario: Scenario, duration: float, dt: float, max_ticks: int | None) -> None:
+    """Raise :class:`InputError` for events after the run's end or a run past the bound."""
+    source = scenario.source or scenario.name
+    events = [(f"perturbations[{i}].start", p.start) for i, p in enumerate(scenario.perturbations)]
+    sensor = scenario.sensor
+    for kind in ("dropouts", "freezes"):
+        events += [
+            (f"sensor.{kind}[{i}].start", w.start) for i, w in enumerate(getattr(sensor, kind))
+        ]
+    events += [(f"sensor.outliers[{i}].time", o.time) for i, o in enumerate(sensor.outliers)]
+    for key, start in events:
+        if start > duration:
+            raise InputError(f"{source}: {key}: {start:g} s is after the run ends ({duration:g} s)")
+    n_ticks = round(duration / dt) + 1
+    if max_ticks is not None and n_ticks > max_ticks:
+        gigabytes = n_ticks * LOG_BYTES_PER_TICK / 1e9
+        raise InputError(
+            f"{source}: duration / plant.dt: {n_ticks:,} ticks (log about {gigabytes:.3g} GB) "
+            f"pass the bound of {max_ticks:,}; --allow-long lifts it"
+        )
 
 
 def _summary(scenario, seed, log, reference, probes, pulses, wall_time) -> dict:

@@ -79,8 +79,9 @@ class PolicyConfig:
 class DemonstrationsConfig:
     """Which demonstrations the policy learns from."""
 
-    files: tuple[str, ...] = ("data/synthetic_transport.npz",)
-    """Demonstration files (NPZ or CSV), relative to the scenario file."""
+    files: tuple[str, ...] = ("bundled:data/synthetic_transport.npz",)
+    """Demonstration files (NPZ or CSV), relative to the scenario file, or
+    ``bundled:data/<file>`` for a bundled one."""
     gp_uses: int = 1
     """How many of ``files`` (the first ones) the GP policy learns from; the paper uses one."""
     playback: int = 0
@@ -189,6 +190,8 @@ class Scenario:
     base_dir: Path = field(default_factory=_bundled_scenarios_dir)
     """Folder against which relative paths are resolved (the scenario file's); not a
     parameter, so never recorded (outputs hold no absolute path)."""
+    source: str = ""
+    """The file it was read from, as given (for error messages); not a parameter."""
 
     def demonstration_paths(self) -> list[Path]:
         """The demonstration files: ``bundled:REL`` in the bundled scenarios' folder, other
@@ -199,7 +202,7 @@ class Scenario:
         """All parameters as plain JSON-able data (for ``summary.json``), without
         :attr:`base_dir`; ``None`` (a default left to the run) is kept."""
         data = dataclasses.asdict(self)
-        del data["base_dir"]
+        del data["base_dir"], data["source"]
         return data
 
     def to_toml(self, out_dir: str | os.PathLike) -> str:
@@ -270,7 +273,7 @@ def _convert(value: Any, hint: Any, where: str) -> Any:
 
 def _build(cls: type, table: dict[str, Any], where: str):
     hints = get_type_hints(cls)
-    names = [f.name for f in dataclasses.fields(cls) if f.name != "base_dir"]
+    names = [f.name for f in dataclasses.fields(cls) if f.name not in ("base_dir", "source")]
     unknown = sorted(set(table) - set(names))
     if unknown:
         prefix = f"{where}: " if where else ""
@@ -346,7 +349,7 @@ def scenario_from_dict(
         scenario = _build(Scenario, table, "")
     except InputError as exc:
         raise InputError(f"{source}: {exc}") from None
-    scenario = dataclasses.replace(scenario, base_dir=base_dir)
+    scenario = dataclasses.replace(scenario, base_dir=base_dir, source=source)
     _check(scenario, source)
     return scenario
 

@@ -26,6 +26,7 @@ def simulate_pointmass(
     perturbations: Sequence[ForcePulse] = (),
     chunk: int = 2000,
     tracked: np.ndarray | None = None,
+    progress: Callable[[float], None] | None = None,
 ) -> TickLog:
     """Drive a unit mass with a policy's impedance force, ``xdd = F + F_ext``.
 
@@ -46,6 +47,7 @@ def simulate_pointmass(
         tracked: what the policy reads of the hand at each tick, shape (N, 3) [m] for the N
             ticks of the run (a tracker's output, NaN where it lost the hand); by default
             the hand itself.
+        progress: called now and then with the fraction of the ticks done.
     """
     dt = positive_scalar(dt, "dt")
     duration = hand.duration if duration is None else positive_scalar(duration, "duration")
@@ -62,12 +64,17 @@ def simulate_pointmass(
     f_ext = pulse_forces(tuple(perturbations), time)
     u = np.empty((len(time), 3))
     K_P, K_V, x_des, xd_des = command.K_P, command.K_V, command.x_des, command.xd_des
+    report_every = max(1, len(time) // 100)
     for n in range(len(time)):
+        if progress is not None and n % report_every == 0:
+            progress(n / len(time))
         u[n] = K_P[n] @ (x_des[n] - x[n]) + K_V[n] @ (xd_des[n] - xd[n])
         if n + 1 < len(time):
             a = u[n] + f_ext[n]
             x[n + 1] = x[n] + dt * xd[n] + 0.5 * dt**2 * a
             xd[n + 1] = xd[n] + dt * a
+    if progress is not None:
+        progress(1.0)
     return TickLog(time=time, hand=inputs, x=x, xd=xd, command=command, u=u, f_ext=f_ext)
 
 
