@@ -51,7 +51,7 @@ def _is_diagonal(matrix: np.ndarray) -> bool:
     return not np.any(matrix - np.diag(np.diag(matrix)))
 
 
-def lqr_gains_diagonal(q_pos, q_vel, r) -> tuple[np.ndarray, np.ndarray]:
+def lqr_gains_diagonal(q_pos, q_vel, r, *, validate: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Closed-form LQR gains for diagonal penalties, per axis and vectorised over any batch.
 
     For one axis of the double integrator with cost ``q_pos e^2 + q_vel ed^2 + r u^2`` the
@@ -63,10 +63,17 @@ def lqr_gains_diagonal(q_pos, q_vel, r) -> tuple[np.ndarray, np.ndarray]:
         q_pos: position penalties, shape (..., 3), > 0 [1/m^2].
         q_vel: velocity penalties, shape (..., 3), > 0 [s^2/m^2].
         r: effort penalties, shape (..., 3), > 0 [s^4/m^2].
+        validate: check that the penalties are finite and > 0. ``False`` skips the checks
+            (about 15 us) for a caller whose penalties are so by construction, such as the
+            policy's ``1 / variance`` and ``lambda_R / energy`` in a 1 kHz loop; the result
+            is then NaN or inf where they are not.
 
     Returns:
         ``(k_P, k_V)``: the diagonals of ``K_P`` and ``K_V``, each of the broadcast shape (..., 3).
     """
+    if not validate:
+        k_P = np.sqrt(q_pos / r)
+        return k_P, np.sqrt(q_vel / r + 2.0 * k_P)
     q_pos, q_vel, r = (
         finite_array(v, name) for v, name in ((q_pos, "q_pos"), (q_vel, "q_vel"), (r, "r"))
     )
