@@ -1,4 +1,30 @@
-"""Exact Gaussian Process regression with the squared-exponential kernel of Eq. (5)."""
+"""Gaussian Process regression with the squared-exponential kernel of Eq. (5): exact or low-rank.
+
+Two ways to condition the GP on T training samples (``GaussianProcess(method=...)``):
+
+- ``"exact"`` (default): Eq. (6)-(7) through the Cholesky factor of the (T, T) training
+  covariance, equal to scikit-learn's ``GaussianProcessRegressor`` to round-off. The fit
+  grows as T^3 in time and T^2 in memory, a query as T^2 (the variance's triangular solve).
+  On this project's 2-core machine: T = 801 (one transport demonstration) fits in about
+  10 ms and answers a query in 0.2 ms; T = 4005 (all five) in 0.5 s and 2.7 ms, already too
+  slow for a 1 kHz loop; T = 10^4 would take about 8 s and 2 GB at its peak, T = 2 10^4
+  about a minute and 7 GB. So the exact GP stops being practical in the loop at about a
+  thousand samples, and to fit at all at a few ten thousand.
+- ``"low_rank"``: the Nyström factor of a pivoted Cholesky of the training kernel and the
+  posterior of the deterministic training conditional (:mod:`wam_mic.learning.low_rank`).
+  Densely sampled demonstrations are redundant: the factor keeps m inducing inputs, a subset
+  of the training inputs, where m grows with the length of distinct path the hand sweeps,
+  not with T: 6 to 15 per length scale of path at the default tolerance, m = 153 for
+  T = 801 and 319 for T = 4005 (five overlapping demonstrations). The fit grows as T m^2 in
+  time and T m in memory (T = 4005: 0.15 s; T = 4 10^4 of jittered copies, m = 543: about
+  10 s and 0.6 GB), a query as m^2 (T = 4005: 60 us for the whole policy query; m = 600,
+  a 10 m random path at a 0.1 m length scale: 0.25 ms for the GP). So it stops being
+  practical in a 1 kHz loop near m = 1200, where a query takes a millisecond. Far from the
+  data (no training input within 6 length scales) it returns exactly the prior mean and
+  ``signal_variance``. On the transport demonstrations it keeps the policy's ``K_P`` and
+  ``K_V`` within 1e-4 relative of the exact GP's at every sample and at p1-p3
+  (tests/test_gp_scale.py asserts the stated bound, 1 %, there and on random curves).
+"""
 
 from __future__ import annotations
 
@@ -12,8 +38,10 @@ from scipy.spatial.distance import cdist
 
 from wam_mic._validate import finite_array, positive_scalar
 from wam_mic.errors import InputError, NotFittedError
+from wam_mic.learning.low_rank import LowRankPosterior
 
 MeanKind = Literal["zero", "constant"]
+Method = Literal["exact", "low_rank"]
 
 # Bounds of the hyperparameter search, in the hyperparameters' own units.
 _BOUNDS = {
@@ -67,6 +95,9 @@ class GaussianProcess:
         signal_variance: ``epsilon_f^2`` > 0, [output units^2].
         noise_variance: ``epsilon_n^2`` > 0, [output units^2].
         mean: ``"zero"``, ``"constant"`` or a fixed prior mean of shape (D_out,).
+        method: ``"exact"`` or ``"low_rank"`` (see the module docstring).
+        low_rank_tolerance: ``"low_rank"`` only: the largest residual variance of the
+            Nyström factor at a training input, relative to ``signal_variance``, in (0, 1).
     """
 
     def __init__(
@@ -75,6 +106,8 @@ class GaussianProcess:
         signal_variance: float = 0.1,
         noise_variance: float = 1e-3,
         mean: MeanKind | np.ndarray = "zero",
+        method: Method = "exact",
+        low_rank_tolerance: float = 1e-12,
     ) -> None:
         self.length_scale = positive_scalar(length_scale, "length_scale")
         self.signal_variance = positive_scalar(signal_variance, "signal_variance")
@@ -85,7 +118,14 @@ class GaussianProcess:
             self.mean: MeanKind | np.ndarray = mean
         else:
             self.mean = finite_array(mean, "mean", ndim=1)
+        if method not in ("exact", "low_rank"):
+            raise InputError(f"method: expected 'exact' or 'low_rank', got {method!r}")
+        self.method: Method = method
+        self.low_rank_tolerance = positive_scalar(low_rank_tolerance, "low_rank_tolerance")
+        if self.low_rank_tolerance >= 1.0:
+            raise InputError(f"low_rank_tolerance: must be < 1, got {low_rank_tolerance!r}")
         self._X: np.ndarray | None = None
+        self._low_rank: LowRankPosterior | None = None
 
     # -- kernel -------------------------------------------------------------------------------
 
@@ -110,9 +150,11 @@ class GaussianProcess:
             optimize: learn ``length_scale``, ``signal_variance`` and ``noise_variance`` by
                 maximising the log marginal likelihood (L-BFGS-B on their logarithms, with the
                 analytic gradient, started from the current values), and keep the result.
+                The search uses the exact likelihood, at O(T^3) per step, whatever the method.
 
         Returns:
-            The hyperparameters in use and the log marginal likelihood there.
+            The hyperparameters in use and the log marginal likelihood there (for
+            ``"low_rank"``, that of the low-rank model).
         """
         X = finite_array(X, "X", ndim=2)
         Y = finite_array(Y, "Y", ndim=(1, 2))
@@ -138,13 +180,25 @@ class GaussianProcess:
             self.length_scale, self.signal_variance, self.noise_variance = (
                 float(v) for v in np.exp(result.x)
             )
-        K = self._kernel(X, X, self.length_scale, self.signal_variance)
-        K[np.diag_indices_from(K)] += self.noise_variance
-        L = scipy.linalg.cholesky(K, lower=True)
-        alpha = scipy.linalg.cho_solve((L, True), residual)
-        self._X, self._L, self._alpha, self._prior_mean = X, L, alpha, prior_mean
-        self._residual = residual
-        lml = self._lml_from_factor(L, residual, alpha)
+        if self.method == "low_rank":
+            self._low_rank = LowRankPosterior.fit(
+                X,
+                residual,
+                self.length_scale,
+                self.signal_variance,
+                self.noise_variance,
+                self.low_rank_tolerance,
+            )
+            self._L = self._alpha = None
+            lml = self._low_rank.log_marginal_likelihood
+        else:
+            K = self._kernel(X, X, self.length_scale, self.signal_variance)
+            K[np.diag_indices_from(K)] += self.noise_variance
+            self._L = scipy.linalg.cholesky(K, lower=True)
+            self._alpha = scipy.linalg.cho_solve((self._L, True), residual)
+            self._low_rank = None
+            lml = self._lml_from_factor(self._L, residual, self._alpha)
+        self._X, self._prior_mean, self._residual = X, prior_mean, residual
         return GPFitResult(
             length_scale=self.length_scale,
             signal_variance=self.signal_variance,
@@ -206,6 +260,8 @@ class GaussianProcess:
         (The value that :meth:`fit` reported.)
         """
         self._require_fitted()
+        if self._low_rank is not None:
+            return self._low_rank.log_marginal_likelihood
         return self._lml_from_factor(self._L, self._residual, self._alpha)
 
     # -- prediction ---------------------------------------------------------------------------
@@ -219,6 +275,13 @@ class GaussianProcess:
         """Input dimension D_in of the fitted data."""
         self._require_fitted()
         return self._X.shape[1]
+
+    @property
+    def inducing_inputs(self) -> np.ndarray:
+        """The training inputs the prediction uses, shape (m, D_in): all T for ``"exact"``,
+        the pivots of the Nyström factor for ``"low_rank"``."""
+        self._require_fitted()
+        return (self._X if self._low_rank is None else self._low_rank.Z).copy()
 
     @property
     def prior_mean(self) -> np.ndarray:
@@ -245,18 +308,27 @@ class GaussianProcess:
         self._require_fitted()
         X = finite_array(X, "query", ndim=(1, 2))
         single = X.ndim == 1
-        X = np.atleast_2d(X)
-        if X.shape[1] != self._X.shape[1]:
+        if X.shape[-1] != self._X.shape[1]:
             raise InputError(
-                f"query: expected input dimension {self._X.shape[1]}, got {X.shape[1]}"
+                f"query: expected input dimension {self._X.shape[1]}, got {X.shape[-1]}"
             )
-        k_star = self._kernel(X, self._X, self.length_scale, self.signal_variance)  # (M, T)
-        mean = self._prior_mean + k_star @ self._alpha
-        v = scipy.linalg.solve_triangular(self._L, k_star.T, lower=True, check_finite=False)
-        variance = np.maximum(
-            self.signal_variance - np.einsum("tm,tm->m", v, v), 1e-12 * self.signal_variance
-        )
-        variance = np.broadcast_to(variance[:, None], mean.shape).copy()
+        floor = 1e-12 * self.signal_variance
+        D_out = self._prior_mean.shape[0]
+        if single and self._low_rank is not None:
+            mean, variance = self._low_rank.predict_one(X, self.length_scale, self.signal_variance)
+            mean = self._prior_mean + mean
+            variance = np.full(D_out, max(variance, floor))
+            return (mean[0], variance[0]) if self._single_output else (mean, variance)
+        X = np.atleast_2d(X)
+        if self._low_rank is not None:
+            mean, variance = self._low_rank.predict(X, self.length_scale, self.signal_variance)
+            mean = self._prior_mean + mean
+        else:
+            k_star = self._kernel(X, self._X, self.length_scale, self.signal_variance)  # (M, T)
+            mean = self._prior_mean + k_star @ self._alpha
+            v = scipy.linalg.solve_triangular(self._L, k_star.T, lower=True, check_finite=False)
+            variance = self.signal_variance - np.einsum("tm,tm->m", v, v)
+        variance = np.broadcast_to(np.maximum(variance, floor)[:, None], mean.shape).copy()
         if self._single_output:
             mean, variance = mean[:, 0], variance[:, 0]
         if single:

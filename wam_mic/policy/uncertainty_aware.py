@@ -10,7 +10,7 @@ import numpy as np
 from wam_mic._validate import finite_array, positive_scalar
 from wam_mic.errors import InputError, NotFittedError
 from wam_mic.gains.lqr import lqr_gains_diagonal
-from wam_mic.learning.gp import GaussianProcess, GPFitResult
+from wam_mic.learning.gp import GaussianProcess, GPFitResult, Method
 from wam_mic.policy.command import ImpedanceCommand
 
 PriorMean = Literal["centroid", "zero", "constant"]
@@ -37,12 +37,23 @@ class UncertaintyAwareParameters:
     unsure robot drifts softly towards the middle of its demonstrated workspace and comes to
     rest; ``"zero"`` the paper's zero-mean GP (``x_des`` -> the task-frame origin, the
     shoulder, far away); ``"constant"`` the mean demonstrated position and velocity."""
+    gp_method: Method = "exact"
+    """How the GP is conditioned (:class:`~wam_mic.learning.GaussianProcess` ``method``):
+    ``"exact"`` (default) the exact GP of Eq. (6)-(7), O(T^3) to fit and O(T^2) a query;
+    ``"low_rank"`` its pivoted-Cholesky (Nyström) approximation, O(T m^2) to fit and O(m^2)
+    a query, which keeps ``K_P`` and ``K_V`` within 1 % of the exact GP's at the
+    demonstrated samples and the probe points (within 1e-4 on the transport data) and
+    returns exactly the far-field prior. At T = 801 a ``"low_rank"`` policy query is about
+    6x faster than an exact one, at T = 4005 about 45x (``python -m
+    wam_mic.experiments.benchmark``)."""
 
     def __post_init__(self) -> None:
         for name in ("lambda_R", "lambda_E", "length_scale", "signal_variance", "noise_variance"):
             positive_scalar(getattr(self, name), name)
         if self.mean not in ("centroid", "zero", "constant"):
             raise InputError(f"mean: expected 'centroid', 'zero' or 'constant', got {self.mean!r}")
+        if self.gp_method not in ("exact", "low_rank"):
+            raise InputError(f"gp_method: expected 'exact' or 'low_rank', got {self.gp_method!r}")
 
 
 class UncertaintyAwarePolicy:
@@ -97,7 +108,9 @@ class UncertaintyAwarePolicy:
             mean: np.ndarray | str = np.concatenate([positions.mean(axis=0), np.zeros(3)])
         else:
             mean = p.mean
-        gp = GaussianProcess(p.length_scale, p.signal_variance, p.noise_variance, mean=mean)
+        gp = GaussianProcess(
+            p.length_scale, p.signal_variance, p.noise_variance, mean=mean, method=p.gp_method
+        )
         self.fit_result = gp.fit(inputs, np.hstack([positions, velocities]), optimize=optimize)
         self._gp = gp
         return self
@@ -114,14 +127,18 @@ class UncertaintyAwarePolicy:
         mean, variance = self.gp.predict(query)
         x_des, xd_des = mean[..., :3], mean[..., 3:]
         energy = xd_des**2 + self.parameters.lambda_E
+        # Both penalties are finite and > 0 by construction (the GP floors its variance above
+        # zero, lambda_E > 0), so the gains skip re-checking them on every query.
+        q = 1.0 / variance
         k_P, k_V = lqr_gains_diagonal(
-            1.0 / variance[..., :3], 1.0 / variance[..., 3:], self.parameters.lambda_R / energy
+            q[..., :3], q[..., 3:], self.parameters.lambda_R / energy, validate=False
         )
+        diag = np.diag if k_P.ndim == 1 else _diag
         return ImpedanceCommand(
             x_des=x_des,
             xd_des=xd_des,
-            K_P=_diag(k_P),
-            K_V=_diag(k_V),
+            K_P=diag(k_P),
+            K_V=diag(k_V),
             variance=variance,
             energy=energy,
         )
