@@ -1,12 +1,24 @@
 """Side-by-side timings, in one process: our solvers and policies against their baselines.
 
 Run ``python -m wam_mic.experiments.benchmark``. Each line times two things on the same inputs
-and reports the ratio; absolute times depend on the machine, ratios much less.
+and reports the ratio baseline / ours (> 1: ours is faster), beside the target where the
+performance issue sets one; absolute times depend on the machine and its load, ratios much
+less. Every time is the best of five means over repeated calls.
 
 - Riccati: :func:`wam_mic.gains.lqr_gains` on full ``Q``, ``R`` (the Hamiltonian's stable
   subspace) against ``scipy.linalg.solve_continuous_are`` (Schur) plus the gain solve.
-- Policy query: the proposed GP policy against the GMM/GMR baseline, one hand position at a
-  time as in the 1 kHz loop, both fitted on the bundled demonstrations.
+- Policy query, GP against GMR: the proposed policy against the GMM/GMR baseline of the
+  ``gmm_comparison`` scenario, one hand position at a time as in the 1 kHz loop.
+- GP policy query against scikit-learn: one ``UncertaintyAwarePolicy`` call (GP, gains and
+  command) on one hand position, exact and low-rank, against
+  ``GaussianProcessRegressor.predict(X, return_std=True)`` with the same kernel, data and
+  query, at N = 801 (one transport demonstration) and N = 4005 (all five).
+- GP fit at N = 4005: low-rank against exact (and scikit-learn's fit, timed once).
+- GMR + gains: one ``GMRPolicy`` call of the fitted baseline against one
+  ``scipy.linalg.solve_continuous_are`` of the 6x6 double integrator at that query's
+  penalties.
+- Accuracy (not a timing): the largest relative difference of the low-rank policy's ``K_P``
+  and ``K_V`` from the exact one's over every demonstrated sample and p1-p3.
 """
 
 from __future__ import annotations
@@ -20,6 +32,9 @@ import scipy.linalg
 
 from wam_mic.gains.lqr import double_integrator, lqr_gains
 
+PROBE_ORIGIN = np.array([0.9162, 0.1053, -0.1760])
+"""A demonstrated hand position [m]; p_k = PROBE_ORIGIN - d_k e_1, d = 0.1, 0.2, 0.5 m."""
+
 
 def _per_call(fn: Callable[[], object], repeats: int) -> float:
     """Best of five mean times of ``repeats`` calls, [s]."""
@@ -30,6 +45,12 @@ def _per_call(fn: Callable[[], object], repeats: int) -> float:
             fn()
         best = min(best, (time.perf_counter() - start) / repeats)
     return best
+
+
+def _cycling(fn: Callable[[np.ndarray], object], queries: np.ndarray) -> Callable[[], object]:
+    """``fn`` on the next query of ``queries`` at each call, round and round."""
+    index = iter(range(10**12))
+    return lambda: fn(queries[next(index) % len(queries)])
 
 
 def riccati(repeats: int = 300, seed: int = 0) -> tuple[float, float]:
@@ -46,8 +67,8 @@ def riccati(repeats: int = 300, seed: int = 0) -> tuple[float, float]:
     return _per_call(lambda: lqr_gains(Q, R), repeats), _per_call(scipy_gains, repeats)
 
 
-def policy_queries(repeats: int = 200) -> tuple[float, float]:
-    """Per-query time of the GP policy and of the GMR baseline, [s], on the transport data."""
+def _comparison():
+    """The ``gmm_comparison`` scenario, its five demonstrations, its GP and GMR policies."""
     from wam_mic.demos.format import load_demonstration
     from wam_mic.experiments.run import gmm_policy, gp_policy
     from wam_mic.experiments.scenario import load_scenario
@@ -55,29 +76,153 @@ def policy_queries(repeats: int = 200) -> tuple[float, float]:
     scenario = load_scenario("gmm_comparison")
     demos = tuple(load_demonstration(p) for p in scenario.demonstration_paths())
     gp = gp_policy(scenario, demos)
-    gmm = gmm_policy(scenario, demos, gp)
+    return demos, gp, gmm_policy(scenario, demos, gp)
+
+
+def policy_queries(demos, gp, gmm, repeats: int = 200) -> tuple[float, float]:
+    """Per-query time of the GP policy and of the GMR baseline, [s], on the transport data."""
     hands = demos[0].hand
-    index = iter(range(10**9))
+    return _per_call(_cycling(gp, hands), repeats), _per_call(_cycling(gmm, hands), repeats)
 
-    def query(policy):
-        return lambda: policy(hands[next(index) % len(hands)])
 
-    return _per_call(query(gp), repeats), _per_call(query(gmm), repeats)
+def gmr_against_care(demos, gmm, repeats: int = 200) -> tuple[float, float]:
+    """Per-call time of one GMR + gains query and of one scipy CARE (6x6), [s].
+
+    The CARE solves the double integrator at the penalties of one of the baseline's commands,
+    ``Q = diag(1 / variance)`` and ``R = lambda_R diag(1 / energy)``.
+    """
+    hands = demos[0].hand
+    command = gmm(hands[len(hands) // 2])
+    Q = np.diag(1.0 / command.variance)
+    R = np.diag(gmm.parameters.lambda_R / command.energy)
+    A, B = double_integrator()
+    care = _per_call(lambda: scipy.linalg.solve_continuous_are(A, B, Q, R), repeats)
+    return _per_call(_cycling(gmm, hands), repeats), care
+
+
+def _sklearn_gp(policy, hand, x, xd):
+    """scikit-learn's GP with the policy's kernel and noise, fitted on the same data.
+
+    Its zero prior mean is the policy's ``"centroid"`` mean once the outputs are centred.
+    """
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import RBF
+    from sklearn.gaussian_process.kernels import ConstantKernel as C
+
+    p = policy.parameters
+    # Eq. (5) has no factor 1/2 in the exponent: sklearn's RBF length scale is l / sqrt(2).
+    kernel = C(p.signal_variance, "fixed") * RBF(p.length_scale / np.sqrt(2.0), "fixed")
+    oracle = GaussianProcessRegressor(kernel, alpha=p.noise_variance, optimizer=None)
+    Y = np.hstack([x, xd])
+    return oracle.fit(hand, Y - policy.gp.prior_mean)
+
+
+def gp_scale(demos, n_demos: int, repeats: int) -> dict[str, float]:
+    """Timings [s] and accuracy of the GP policy on the first ``n_demos`` demonstrations.
+
+    Returns a dict with the per-query times ``"exact"``, ``"low_rank"`` and ``"sklearn"``,
+    the fit times ``"fit_exact"``, ``"fit_low_rank"`` (best of three) and ``"fit_sklearn"``
+    (once), the number ``"N"`` of samples and the rank ``"m"`` of the low-rank GP, and
+    ``"K_P_error"``, ``"K_V_error"``: the largest relative difference of the low-rank gains
+    from the exact ones over every demonstrated sample and p1-p3.
+    """
+    from wam_mic.policy.uncertainty_aware import UncertaintyAwarePolicy
+
+    hand, x, xd = (np.vstack([getattr(d, n) for d in demos[:n_demos]]) for n in ("hand", "x", "xd"))
+
+    def fit(method: str):
+        return UncertaintyAwarePolicy(gp_method=method).fit(hand, x, xd)
+
+    def best_fit(method: str) -> tuple[object, float]:
+        times = []
+        for _ in range(3):
+            start = time.perf_counter()
+            policy = fit(method)
+            times.append(time.perf_counter() - start)
+        return policy, min(times)
+
+    exact, fit_exact = best_fit("exact")
+    fast, fit_low_rank = best_fit("low_rank")
+    start = time.perf_counter()
+    oracle = _sklearn_gp(exact, hand, x, xd)
+    fit_sklearn = time.perf_counter() - start
+
+    queries = np.vstack([hand, PROBE_ORIGIN - np.outer([0.1, 0.2, 0.5], [1.0, 0.0, 0.0])])
+    ce, cf = exact(queries), fast(queries)
+    errors = {
+        f"{name}_error": float(np.max(np.abs(_diagonals(cf, name) / _diagonals(ce, name) - 1.0)))
+        for name in ("K_P", "K_V")
+    }
+    slow_repeats = max(repeats // 10, 5)
+    return {
+        "exact": _per_call(_cycling(exact, hand), slow_repeats if n_demos > 1 else repeats),
+        "low_rank": _per_call(_cycling(fast, hand), repeats),
+        "sklearn": _per_call(
+            _cycling(lambda q: oracle.predict(q[None], return_std=True), hand), slow_repeats
+        ),
+        "fit_exact": fit_exact,
+        "fit_low_rank": fit_low_rank,
+        "fit_sklearn": fit_sklearn,
+        "N": float(len(hand)),
+        "m": float(len(fast.gp.inducing_inputs)),
+        **errors,
+    }
+
+
+def _diagonals(command, name: str) -> np.ndarray:
+    """The diagonals (M, 3) of a batch command's ``K_P`` or ``K_V``."""
+    return np.diagonal(getattr(command, name), axis1=1, axis2=2)
+
+
+def _line(what: str, ours: float, baseline: float, name: str, target: str = "") -> str:
+    """``what: ours X  <name> Y  <name> / ours = Z  [target]`` with times in us or ms."""
+
+    def show(seconds: float) -> str:
+        return f"{1e6 * seconds:8.1f} us" if seconds < 1e-2 else f"{1e3 * seconds:8.1f} ms"
+
+    ratio = f"{name} / ours = {baseline / ours:6.2f}"
+    return f"{what:<36} ours {show(ours)}   {name:<7} {show(baseline)}   {ratio}   {target}"
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.parse_args(argv)
     ours, scipy_time = riccati()
+    print(_line("Riccati, full Q and R", ours, scipy_time, "scipy"))
+    demos, gp, gmm = _comparison()
+    gp_time, gmm_time = policy_queries(demos, gp, gmm)
+    print(_line("policy query, GP against GMR", gp_time, gmm_time, "GMR"))
+    for n_demos, target in ((1, 5.0), (5, 20.0)):
+        scale = gp_scale(demos, n_demos, repeats=200)
+        N = int(scale["N"])
+        print(
+            _line(
+                f"GP policy query, N = {N}, low-rank",
+                scale["low_rank"],
+                scale["sklearn"],
+                "sklearn",
+                f"target >= {target:g}",
+            )
+        )
+        print(
+            _line(f"GP policy query, N = {N}, exact", scale["exact"], scale["sklearn"], "sklearn")
+        )
+        print(
+            f"{'':<36} low-rank rank m = {scale['m']:.0f}; its K_P, K_V differ from the exact "
+            f"GP's by at most {scale['K_P_error']:.1e}, {scale['K_V_error']:.1e} (relative) at "
+            f"the {N} samples and p1-p3 (bound 1e-2)"
+        )
     print(
-        f"Riccati, full Q and R:  ours {1e6 * ours:8.1f} us   scipy {1e6 * scipy_time:8.1f} us"
-        f"   scipy / ours = {scipy_time / ours:.2f}"
+        _line(
+            f"GP fit, N = {N}, low-rank",
+            scale["fit_low_rank"],
+            scale["fit_exact"],
+            "exact",
+            f"target <= 500 ms (sklearn's fit: {scale['fit_sklearn']:.2f} s, once)",
+        )
     )
-    gp, gmm = policy_queries()
-    print(
-        f"policy query:           GP   {1e6 * gp:8.1f} us   GMR   {1e6 * gmm:8.1f} us"
-        f"   GMR / GP = {gmm / gp:.2f}"
-    )
+    gmr, care = gmr_against_care(demos, gmm)
+    print(_line("GMR + gains query", gmr, care, "CARE", "target >= 4 (one scipy CARE, 6x6)"))
 
 
 if __name__ == "__main__":
