@@ -186,12 +186,23 @@ class GaussianMixture:
         Raises:
             InputError: bad data or arguments (the message names the field).
         """
+        from threadpoolctl import threadpool_limits  # a dependency of scikit-learn
+
+        tol = positive_scalar(tol, "tol")
+        max_iter = _positive_int(max_iter, "max_iter")
+        # One thread for k-means (OpenMP) and EM (BLAS): at these sizes (N ~ 1e3-1e4, D ~ 10)
+        # threads gain nothing, and on a busy 2-core machine they made a fit 3x (EM) to 18x
+        # (k-means) slower, spinning against the other processes.
+        with threadpool_limits(limits=1):
+            return cls._fit(X, n_components, init, lengths, reg_covar, tol, max_iter, seed)
+
+    @classmethod
+    def _fit(cls, X, n_components, init, lengths, reg_covar, tol, max_iter, seed):
+        """:meth:`fit` after its argument checks."""
         # Imported here: scikit-learn takes longer to import than the rest of wam_mic.
         from sklearn.exceptions import ConvergenceWarning
         from sklearn.mixture import GaussianMixture as SklearnGaussianMixture
 
-        tol = positive_scalar(tol, "tol")
-        max_iter = _positive_int(max_iter, "max_iter")
         start = cls.initial(
             X, n_components, init=init, lengths=lengths, reg_covar=reg_covar, seed=seed
         )
