@@ -148,26 +148,27 @@ class LQRSolver:
         R_inv = np.linalg.inv(self.R)
         self._R_inv = 0.5 * (R_inv + R_inv.T)
         A, B = double_integrator()
+        self._A_T = A.T.copy()
         self._hamiltonian = np.block(
             [[A, -B @ self._R_inv @ B.T], [np.zeros((N_STATE, N_STATE)), -A.T]]
         )
-        for value in (self.R, self._R_inv, self._hamiltonian):
+        for value in (self.R, self._R_inv, self._A_T, self._hamiltonian):
             value.setflags(write=False)
 
     def gains(self, Q) -> tuple[np.ndarray, np.ndarray]:
         """``(K_P, K_V)``, each (3, 3), for a state penalty ``Q`` (6, 6) that the caller
         guarantees symmetric positive definite (unchecked: use :func:`lqr_gains` otherwise)."""
-        K = self._R_inv @ self._riccati(Q)[N_DOF:]  # R^-1 B' P: B' P is P's velocity rows
+        K = self._solve(Q)[1]
         return K[:, :N_DOF], K[:, N_DOF:]
 
     def solve(self, Q) -> LQRSolution:
         """The :class:`LQRSolution` for an unchecked ``Q``, as for :meth:`gains`."""
-        P = self._riccati(Q)
-        K = self._R_inv @ P[N_DOF:]
+        P, K = self._solve(Q)
         return LQRSolution(K[:, :N_DOF], K[:, N_DOF:], P)
 
-    def _riccati(self, Q: np.ndarray) -> np.ndarray:
-        """The stabilising solution ``P`` (6, 6) of ``A'P + PA - P B R^-1 B' P + Q = 0``."""
+    def _solve(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The stabilising solution ``P`` (6, 6) of ``A'P + PA - P B R^-1 B' P + Q = 0`` and
+        the gain ``K = R^-1 B' P`` (3, 6)."""
         H = self._hamiltonian.copy()
         np.negative(Q, out=H[N_STATE:, :N_STATE])
         balanced, _, _, scale, info = lapack.dgebal(H, permute=0, scale=1, overwrite_a=1)
@@ -175,29 +176,27 @@ class LQRSolver:
             _stable, balanced, sort_t=1, overwrite_a=1
         )
         if info == 0 and info_schur == 0 and n_stable == N_STATE:
-            # The subspace of H is D Z[:, :6], with D = diag(scale) the balancing.
-            U1 = Z[:N_STATE, :N_STATE] * scale[:N_STATE, None]
-            U2 = Z[N_STATE:, :N_STATE] * scale[N_STATE:, None]
-            _, _, P_T, info = lapack.dgesv(U1.T, U2.T)  # U1' P' = U2'
+            U = Z[:, :N_STATE] * scale[:, None]  # H's stable subspace: D Z, D the balancing
+            _, _, P_T, info = lapack.dgesv(U[:N_STATE].T, U[N_STATE:].T)  # U1' P' = U2'
             if info == 0:
                 P = 0.5 * (P_T + P_T.T)
-                if self._residual_is_small(P, Q):
-                    return P
+                K = self._R_inv @ P[N_DOF:]  # B' P is P's velocity rows
+                if self._residual_is_small(P, K, Q):
+                    return P, K
         A, B = double_integrator()
         P = scipy.linalg.solve_continuous_are(A, B, Q, self.R)
-        return 0.5 * (P + P.T)
+        P = 0.5 * (P + P.T)
+        return P, self._R_inv @ P[N_DOF:]
 
-    def _residual_is_small(self, P: np.ndarray, Q: np.ndarray) -> bool:
-        """Whether ``|A'P + PA - PGP + Q| <= 1e-10 max(|Q|, |PGP|)`` (max norms; False for
-        NaN), ``G = B R^-1 B'``; at the solution ``A'P + PA = PGP - Q`` is no larger."""
-        PB = P[:, N_DOF:]
-        PGP = PB @ self._R_inv @ PB.T
-        # A'P + PA for A = [[0, I], [0, 0]]: P11 in the off-diagonal blocks, P12 + P21 below.
-        residual = Q - PGP
-        residual[:N_DOF, N_DOF:] += P[:N_DOF, :N_DOF]
-        residual[N_DOF:, :N_DOF] += P[:N_DOF, :N_DOF]
-        residual[N_DOF:, N_DOF:] += P[:N_DOF, N_DOF:] + P[N_DOF:, :N_DOF]
-        bound = 1e-10 * max(np.abs(Q).max(), np.abs(PGP).max())
+    def _residual_is_small(self, P: np.ndarray, K: np.ndarray, Q: np.ndarray) -> bool:
+        """Whether the Riccati residual ``A'P + PA - PGP + Q`` (``PGP = P B K``) is within
+        ``1e-10 max(|Q|, |PGP|)`` in max norm (False for NaN); at the solution ``A'P + PA =
+        PGP - Q`` is no larger than that."""
+        PGP = P[:, N_DOF:] @ K
+        AtP = self._A_T @ P
+        residual = AtP + AtP.T + Q - PGP
+        # Q and PGP are positive (semi)definite: their largest entry is their max norm.
+        bound = 1e-10 * max(Q.max(), PGP.max())
         return bool(np.abs(residual).max() <= bound)
 
 
