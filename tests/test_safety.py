@@ -1,0 +1,82 @@
+"""The gain shaper: its measured injected power, the gain filter, and the energy tank's
+passivity on a parametrically pumped unit mass."""
+
+import numpy as np
+import pytest
+
+from wam_mic.policy import ImpedanceCommand
+from wam_mic.safety import GainShaper, SafetyConfig
+
+DT = 1e-3
+
+
+def _command(k_P: float, k_V: float) -> ImpedanceCommand:
+    return ImpedanceCommand(
+        x_des=np.zeros(3),
+        xd_des=np.zeros(3),
+        K_P=k_P * np.eye(3),
+        K_V=k_V * np.eye(3),
+        variance=np.full(6, 1e-3),
+        energy=np.full(3, 1e-4),
+    )
+
+
+def test_by_default_it_only_measures_the_injected_power():
+    shaper = GainShaper(SafetyConfig(), DT, 3)
+    e = np.array([0.1, 0.0, -0.2])
+    first, second = _command(10.0, 1.0), _command(30.0, 1.0)
+    assert shaper(first, e, np.zeros(3)) is first
+    assert shaper(second, e, np.zeros(3)) is second
+    # P = 0.5 e' dK/dt e = 0.5 * 20 * (0.01 + 0.04) / dt
+    assert shaper.power[1] == pytest.approx(0.5 * 20.0 * 0.05 / DT, rel=1e-12)
+    assert shaper.injected_energy() == pytest.approx(0.5 * 20.0 * 0.05, rel=1e-12)
+
+
+def test_gain_filter_is_a_first_order_lag():
+    tau = 0.05
+    shaper = GainShaper(SafetyConfig(gain_filter_tau=tau), DT, 1000)
+    shaper(_command(0.0, 0.0), np.zeros(3), np.zeros(3))
+    k = [shaper(_command(100.0, 20.0), np.zeros(3), np.zeros(3)).K_P[0, 0] for _ in range(300)]
+    t = DT * np.arange(1, 301)
+    np.testing.assert_allclose(k, 100.0 * (1.0 - np.exp(-t / tau)), rtol=1e-12, atol=1e-12)
+
+
+def _pumped(energy_tank: bool, seconds: float = 20.0):
+    """A unit mass on one axis, K_P pumped at twice the natural frequency (parametric
+    resonance), little damping: without a tank its energy grows without bound."""
+    k0, k_V = 25.0, 0.05
+    omega = np.sqrt(k0)
+    config = SafetyConfig(energy_tank=energy_tank, tank_capacity=0.01, tank_initial=0.01)
+    n = round(seconds / DT)
+    shaper = GainShaper(config, DT, n)
+    x, xd = np.array([0.05, 0.0, 0.0]), np.zeros(3)
+    storage = np.empty(n)
+    dissipated = 0.0
+    for i in range(n):
+        k = k0 * (1.0 + 0.5 * np.sin(2.0 * omega * i * DT))
+        command = shaper(_command(k, k_V), x, xd)
+        storage[i] = 0.5 * xd @ xd + 0.5 * x @ command.K_P @ x
+        dissipated += DT * xd @ command.K_V @ xd
+        # Exact for one tick of constant acceleration, as the unit-mass simulation.
+        a = -command.K_P @ x - command.K_V @ xd
+        x, xd = x + DT * xd + 0.5 * DT**2 * a, xd + DT * a
+    return storage, shaper, dissipated
+
+
+def test_without_a_tank_the_pumped_stiffness_injects_energy():
+    storage, shaper, _ = _pumped(False)
+    assert storage[-1] > 20.0 * storage[0]
+    assert shaper.injected_energy() > 1.0
+
+
+def test_with_a_tank_the_energy_stays_bounded_by_what_the_tank_held():
+    storage, shaper, dissipated = _pumped(True)
+    # The net energy the stiffness injected came out of the tank: at most its first fill
+    # plus the recycled dissipation (rising stiffness draws, falling stiffness refills).
+    net = shaper.net_injected_energy()
+    assert net <= 0.01 + dissipated + 1e-12
+    assert np.all(shaper.tank >= -1e-15)
+    # The storage never exceeds its start plus the tank's first fill (plus the O(dt) error
+    # of the discrete integration, measured below 1 %).
+    assert storage.max() <= 1.01 * (storage[0] + 0.01)
+    assert storage[-1] < 2.0 * storage[0]  # against > 20x without the tank

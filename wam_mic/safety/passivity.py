@@ -1,0 +1,134 @@
+"""Gains that vary in time, made safe: a first-order gain filter and an energy tank.
+
+A stiffness that varies in time can inject energy. With the tracking error
+``e = x - x_des`` and the unit-mass impedance's storage function
+``V = 0.5 ed' ed + 0.5 e' K_P e``, the closed loop gives
+
+    dV/dt = -ed' K_V ed + 0.5 e' (dK_P/dt) e + ed' F_ext,
+
+so, beside the external port, only ``P_inj = 0.5 e' (dK_P/dt) e`` can add energy: when the
+stiffness grows while the arm is displaced. (A varying ``x_des``, ``xd_des`` moves the storage
+function's minimum, not the passivity of the impedance itself; Ferraguti et al., ICRA 2013.)
+
+:class:`GainShaper` sits between the policy and the controller, one command per tick:
+
+- ``gain_filter_tau`` > 0: ``K_P`` and ``K_V`` follow the policy's through a first-order
+  low-pass filter (the exact discretisation ``K += (1 - exp(-dt / tau)) (K_policy - K)``), as
+  franka_ros filters its impedance gains: tracker noise then no longer makes the stiffness
+  jump from one tick to the next.
+- ``energy_tank``: a tank (Ferraguti et al., ICRA 2013; Kronander & Billard, IEEE T-RO 2016)
+  holds energy [J per unit mass] that the stiffness may inject. It starts at
+  ``tank_initial`` and is refilled by the energy the damping dissipates,
+  ``dt ed' K_V ed``, up to ``tank_capacity``; a stiffness increase that would inject more
+  than the tank holds is scaled down to what it holds (at an empty tank, the stiffness may
+  not rise while the arm is displaced). A decrease of stiffness gives its energy back. The
+  energy injected into the arm is then bounded by the tank's initial level plus what the
+  damping dissipated: the impedance stays passive.
+
+Per tick the shaper records the power the varying stiffness injects [W per kg] and the tank's
+level; the totals go into the run's summary.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from wam_mic.policy.command import ImpedanceCommand
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Settings of :class:`GainShaper`; the defaults change nothing."""
+
+    gain_filter_tau: float = 0.0
+    """Time constant of the first-order filter on ``K_P`` and ``K_V``, [s]; 0: off."""
+    energy_tank: bool = False
+    """Bound the energy the varying stiffness injects by an energy tank."""
+    tank_capacity: float = 0.05
+    """The tank's largest level, [J per unit mass] (= [m^2/s^2])."""
+    tank_initial: float = 0.05
+    """The tank's level at the start, [J per unit mass]."""
+
+
+class GainShaper:
+    """Filters and energy-bounds the gains of one command per tick (see the module).
+
+    Args:
+        config: what to apply.
+        dt: tick, [s].
+        n_ticks: ticks of the run (for the per-tick record).
+    """
+
+    def __init__(self, config: SafetyConfig, dt: float, n_ticks: int) -> None:
+        self.config = config
+        self.dt = float(dt)
+        tau = config.gain_filter_tau
+        self._alpha = 1.0 - math.exp(-dt / tau) if tau > 0 else 1.0
+        self._K_P: np.ndarray | None = None
+        self._K_V: np.ndarray | None = None
+        self.level = float(config.tank_initial)
+        self.power = np.zeros(n_ticks)
+        """Power the varying stiffness injects at each tick, shape (N,), [W/kg]."""
+        self.tank = np.full(n_ticks, np.nan if not config.energy_tank else config.tank_initial)
+        """The tank's level after each tick, shape (N,), [J/kg] (NaN without a tank)."""
+        self._n = 0
+
+    @property
+    def active(self) -> bool:
+        """Whether the shaper changes anything (else it only measures)."""
+        return self.config.gain_filter_tau > 0 or self.config.energy_tank
+
+    def __call__(
+        self, command: ImpedanceCommand, x: np.ndarray, xd: np.ndarray
+    ) -> ImpedanceCommand:
+        """The command to apply at this tick, for the EE at ``x`` (3,) [m], ``xd`` (3,) [m/s]."""
+        n, self._n = self._n, self._n + 1
+        K_P, K_V = command.K_P, command.K_V
+        if self._K_P is None:  # the first tick: nothing varied yet
+            self._K_P, self._K_V = np.array(K_P), np.array(K_V)
+            return command if not self.active else self._with(command)
+        if self._alpha < 1.0:
+            K_P = self._K_P + self._alpha * (K_P - self._K_P)
+            K_V = self._K_V + self._alpha * (K_V - self._K_V)
+        e = x - command.x_des
+        ed = xd - command.xd_des
+        dK = K_P - self._K_P
+        injected = 0.5 * float(e @ dK @ e)  # [J/kg] over this tick
+        if self.config.energy_tank:
+            self.level = min(
+                self.config.tank_capacity, self.level + self.dt * float(ed @ self._K_V @ ed)
+            )
+            if injected > self.level:
+                scale = max(self.level, 0.0) / injected
+                K_P = self._K_P + scale * dK
+                injected *= scale
+            self.level = min(self.config.tank_capacity, self.level - injected)
+            self.tank[n] = self.level
+        if n < len(self.power):
+            self.power[n] = injected / self.dt
+        self._K_P, self._K_V = K_P, K_V
+        return self._with(command) if self.active else command
+
+    def _with(self, command: ImpedanceCommand) -> ImpedanceCommand:
+        return ImpedanceCommand(
+            x_des=command.x_des,
+            xd_des=command.xd_des,
+            K_P=self._K_P,
+            K_V=self._K_V,
+            variance=command.variance,
+            energy=command.energy,
+        )
+
+    def injected_energy(self) -> float:
+        """Energy the varying stiffness injected over the run, [J/kg]: the integral of the
+        positive part of the injected power (what rising stiffness put in)."""
+        return float(np.sum(np.clip(self.power, 0.0, None)) * self.dt)
+
+    def net_injected_energy(self) -> float:
+        """The integral of the injected power, [J/kg]: what rising stiffness put in minus what
+        falling stiffness took out. With the tank it is at most the tank's first fill plus the
+        recycled dissipation."""
+        return float(np.sum(self.power) * self.dt)
