@@ -6,6 +6,8 @@ exactly the prior far from the data. No test here times anything: the speed is m
 ``python -m wam_mic.experiments.benchmark``.
 """
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import scipy.linalg
@@ -33,8 +35,7 @@ def _probes(origin, direction=(-1.0, 0.0, 0.0), distances=(0.1, 0.2, 0.5)):
 
 
 def _bundled(n_demos):
-    from pathlib import Path
-
+    """Hand, EE position and velocity of transport_demo_0 .. n_demos - 1, stacked."""
     data = Path(__file__).resolve().parents[1] / "scenarios" / "data"
     demos = [load_demonstration(data / f"transport_demo_{i}.npz") for i in range(n_demos)]
     return tuple(np.vstack([getattr(d, name) for d in demos]) for name in ("hand", "x", "xd"))
