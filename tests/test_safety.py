@@ -43,24 +43,36 @@ def test_gain_filter_is_a_first_order_lag():
 
 def _pumped(energy_tank: bool, seconds: float = 20.0):
     """A unit mass on one axis, K_P pumped at twice the natural frequency (parametric
-    resonance), little damping: without a tank its energy grows without bound."""
+    resonance), little damping: without a tank its energy grows without bound.
+
+    Returns the storage ``V = 0.5 xd'xd + 0.5 x'K_P x`` at each tick, the shaper, and the
+    integrator's own energy error accumulated to each tick: over one tick at constant gains
+    the continuous closed loop loses exactly the dissipated ``int xd'K_V xd``; what the
+    discrete step gains beyond that is the integration's, not the stiffness's.
+    """
     k0, k_V = 25.0, 0.05
     omega = np.sqrt(k0)
     config = SafetyConfig(energy_tank=energy_tank, tank_capacity=0.01, tank_initial=0.01)
     n = round(seconds / DT)
     shaper = GainShaper(config, DT, n)
     x, xd = np.array([0.05, 0.0, 0.0]), np.zeros(3)
-    storage = np.empty(n)
-    dissipated = 0.0
+    storage, excess, ahead = np.empty(n), np.empty(n), np.empty(n)
+    integration_error = 0.0
     for i in range(n):
         k = k0 * (1.0 + 0.5 * np.sin(2.0 * omega * i * DT))
         command = shaper(_command(k, k_V), x, xd)
-        storage[i] = 0.5 * xd @ xd + 0.5 * x @ command.K_P @ x
-        dissipated += DT * xd @ command.K_V @ xd
+        K_P, K_V = command.K_P, command.K_V
+        storage[i] = 0.5 * xd @ xd + 0.5 * x @ K_P @ x
+        excess[i] = integration_error
+        # The tank is refilled with this tick's dissipation before the step dissipates it.
+        ahead[i] = DT * xd @ K_V @ xd
         # Exact for one tick of constant acceleration, as the unit-mass simulation.
-        a = -command.K_P @ x - command.K_V @ xd
-        x, xd = x + DT * xd + 0.5 * DT**2 * a, xd + DT * a
-    return storage, shaper, dissipated
+        a = -K_P @ x - K_V @ xd
+        x_next, xd_next = x + DT * xd + 0.5 * DT**2 * a, xd + DT * a
+        flow = 0.5 * xd_next @ xd_next + 0.5 * x_next @ K_P @ x_next - storage[i]
+        integration_error += flow + DT * xd @ K_V @ xd
+        x, xd = x_next, xd_next
+    return storage, shaper, excess + ahead
 
 
 def test_without_a_tank_the_pumped_stiffness_injects_energy():
@@ -70,13 +82,12 @@ def test_without_a_tank_the_pumped_stiffness_injects_energy():
 
 
 def test_with_a_tank_the_energy_stays_bounded_by_what_the_tank_held():
-    storage, shaper, dissipated = _pumped(True)
-    # The net energy the stiffness injected came out of the tank: at most its first fill
-    # plus the recycled dissipation (rising stiffness draws, falling stiffness refills).
-    net = shaper.net_injected_energy()
-    assert net <= 0.01 + dissipated + 1e-12
+    """V(t) = V(0) + (energy the stiffness injected) - (dissipated) + (integration error),
+    and the tank lets the stiffness inject at most its first fill plus the recycled
+    dissipation: V(t) <= V(0) + tank_initial + integration error (+ the current tick's
+    dissipation, refilled a step ahead), at every tick."""
+    storage, shaper, excess = _pumped(True)
     assert np.all(shaper.tank >= -1e-15)
-    # The storage never exceeds its start plus the tank's first fill (plus the O(dt) error
-    # of the discrete integration, measured below 1 %).
-    assert storage.max() <= 1.01 * (storage[0] + 0.01)
+    assert np.all(storage <= storage[0] + 0.01 + excess + 1e-12)
     assert storage[-1] < 2.0 * storage[0]  # against > 20x without the tank
+    assert abs(excess).max() < 0.1 * storage[0]  # the integration error is small, too
