@@ -1,0 +1,503 @@
+"""Sweep files: TOML read into frozen dataclasses, expanded into validated variants.
+
+A sweep names a base scenario and the axes along which it varies::
+
+    base = "perturbation"              # a scenario name, or a TOML path relative to this file
+    mode = "grid"                      # "grid": every combination; "zip": axes taken together
+    repeats = 1                        # seeds per combination: seed, seed + 1, ...
+    metrics = ["tracking.rms_position_m.*"]   # optional: the figures' metrics (glob patterns)
+
+    [[axis]]
+    key = "perturbations.1.force"      # a dotted path into the scenario; list items by index
+    values = [[-10.0, 0, 0], [-50.0, 0, 0]]
+
+    [[axis]]
+    key = "policy.lambda_R"
+    logspace = [0.01, 1.0, 5]          # 5 values from 0.01 to 1.0, evenly spaced in log
+
+An axis takes exactly one of ``values`` (any TOML values), ``linspace = [a, b, n]`` (``n``
+values from ``a`` to ``b``; integers when ``a``, ``b`` and every step are) or
+``logspace = [a, b, n]`` (``n`` values from ``a`` to ``b``, both > 0, evenly spaced in log:
+:func:`numpy.geomspace`, not the exponents of :func:`numpy.logspace`). ``key`` may be a list
+of keys that all take the axis's value (both pulses of a run pushed alike). ``name`` labels
+the axis in the results table and figures (default: the key, or the keys joined by ``+``).
+``along = [[dx, dy, dz], ...]`` makes a vector axis from scalar magnitudes: each magnitude
+times each direction (normalised), directions outermost; the table then also has the
+columns ``NAME.magnitude`` and ``NAME.direction``.
+
+Every variant is the base scenario's parsed TOML table with the axis values set, read by the
+scenario loader (:func:`wam_mic.experiments.scenario.scenario_from_dict`): all of them are
+validated before the first run starts, and a bad key or value names the axis and the
+variant. The ``r``-th repeat of a combination runs with seed ``seed + r``, ``seed`` that of
+the variant's scenario.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import fnmatch
+import hashlib
+import itertools
+import json
+import math
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from wam_mic.assets import bundled_dir, scenario_dirs
+from wam_mic.errors import InputError
+from wam_mic.experiments.scenario import Scenario, find_scenario, scenario_from_dict
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+SWEEPS_FOLDER = "sweeps"
+"""Sub-folder of a scenario folder (the bundled one, ``$WAM_MIC_SCENARIOS``'s) holding sweeps."""
+
+KEY_METRICS = (
+    "tracking.rms_position_m.*",
+    "perturbations.*.max_deviation_m.*",
+    "perturbations.*.recovery_s*",
+    "gains.max_stiffness.*",
+    "torques.saturated_fraction",
+    "limits.min_joint_margin_rad*",
+)
+"""Glob patterns of the results-table columns drawn in the figures when the sweep file names
+no ``metrics``."""
+
+_SWEEP_KEYS = ("description", "base", "mode", "repeats", "metrics", "axis")
+_AXIS_KEYS = ("key", "name", "values", "linspace", "logspace", "along")
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One axis of a sweep: the scenario keys it sets and the values it takes."""
+
+    name: str
+    """Label in the results table and the figures."""
+    keys: tuple[str, ...]
+    """Dotted paths into the scenario table that all take the axis's value."""
+    values: tuple[Any, ...]
+    """The values, as TOML data (numbers, strings, booleans, arrays, tables)."""
+    spacing: Literal["values", "linear", "log"] = "values"
+    """How the values were given: listed, ``linspace`` or ``logspace`` (a log-scaled plot)."""
+    magnitudes: tuple[float, ...] | None = None
+    """``along`` axes: the magnitude of each value (same length as :attr:`values`)."""
+    directions: tuple[tuple[float, ...], ...] | None = None
+    """``along`` axes: the direction of each value, as given in the file."""
+
+    @property
+    def numeric(self) -> bool:
+        """Whether the values are plain numbers (a figure's horizontal axis)."""
+        return all(_is_number(v) for v in self.values)
+
+    def columns(self, i: int) -> dict[str, Any]:
+        """The results-table columns of value ``i``: ``NAME`` (a scalar, or an array or
+        table as a JSON string), ``NAME.0``, ``NAME.1``, ... for an array of numbers, and
+        ``NAME.magnitude``, ``NAME.direction`` (JSON) for an ``along`` axis."""
+        value = self.values[i]
+        if isinstance(value, bool | int | float | str):
+            out = {self.name: value}
+        else:
+            out = {self.name: json.dumps(value)}
+            if isinstance(value, list) and all(_is_number(v) for v in value):
+                out.update({f"{self.name}.{k}": v for k, v in enumerate(value)})
+        if self.magnitudes is not None and self.directions is not None:
+            out[f"{self.name}.magnitude"] = self.magnitudes[i]
+            out[f"{self.name}.direction"] = json.dumps(list(self.directions[i]))
+        return out
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A sweep file, read and checked (its variants come from :func:`resolve`)."""
+
+    name: str
+    """The sweep file's stem."""
+    path: Path
+    """The sweep file."""
+    base: Path
+    """The base scenario's file."""
+    axes: tuple[Axis, ...]
+    mode: Literal["grid", "zip"] = "grid"
+    repeats: int = 1
+    """Runs per combination of axis values, seeds ``seed``, ``seed + 1``, ..."""
+    metrics: tuple[str, ...] = KEY_METRICS
+    """Glob patterns of the results-table columns the figures draw."""
+    description: str = ""
+
+    def combinations(self) -> list[tuple[int, ...]]:
+        """For each combination, the index of its value on each axis, in run order (grid:
+        the first axis slowest)."""
+        sizes = [len(axis.values) for axis in self.axes]
+        if self.mode == "zip":
+            return [(i,) * len(sizes) for i in range(sizes[0] if sizes else 1)]
+        return list(itertools.product(*(range(n) for n in sizes)))
+
+    def metric_columns(self, columns) -> list[str]:
+        """The columns among ``columns`` that :attr:`metrics` selects, in pattern order."""
+        out: list[str] = []
+        for pattern in self.metrics:
+            out += [c for c in columns if fnmatch.fnmatchcase(c, pattern) and c not in out]
+        return out
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One run of a sweep: the base scenario with one value per axis, and a seed."""
+
+    index: int
+    """Position in the sweep, from 0 (combination-major, repeats innermost)."""
+    choice: tuple[int, ...]
+    """Index of the value taken on each axis."""
+    repeat: int
+    """Which repeat, from 0."""
+    scenario: Scenario
+    """The resolved scenario, its ``seed`` the one this variant runs with."""
+    toml: str
+    """The resolved scenario as written to ``runs/<hash>/scenario.toml``."""
+    hash: str
+    """Short hex SHA-256 of :attr:`toml` and the seed: the run's folder name."""
+
+    @property
+    def seed(self) -> int:
+        """The seed the variant runs with."""
+        return self.scenario.seed
+
+    def columns(self, axes: tuple[Axis, ...]) -> dict[str, Any]:
+        """The results-table columns of its axis values (see :meth:`Axis.columns`)."""
+        out: dict[str, Any] = {}
+        for axis, i in zip(axes, self.choice, strict=True):
+            out.update(axis.columns(i))
+        return out
+
+    def describe(self, axes: tuple[Axis, ...]) -> str:
+        """``name=value, ...`` on one line."""
+        return f"{_label(axes, self.choice)}, seed={self.seed}"
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _short(value: Any) -> str:
+    return value if isinstance(value, str) else json.dumps(value)
+
+
+def _label(axes: tuple[Axis, ...], choice: tuple[int, ...]) -> str:
+    """``name=value, ...`` of one combination."""
+    return ", ".join(f"{a.name}={_short(a.values[i])}" for a, i in zip(axes, choice, strict=True))
+
+
+def find_sweep(name: str) -> Path | None:
+    """The file of the sweep called ``name``: ``sweeps/NAME.toml`` in
+    ``$WAM_MIC_SCENARIOS``'s folders, then in the bundled scenarios; or ``None``."""
+    for folder in scenario_dirs():
+        path = folder / SWEEPS_FOLDER / f"{name}.toml"
+        if path.is_file():
+            return path
+    return None
+
+
+def bundled_sweeps() -> list[Path]:
+    """The bundled sweep files (``scenarios/sweeps/*.toml``)."""
+    try:
+        return sorted((bundled_dir("scenarios") / SWEEPS_FOLDER).glob("*.toml"))
+    except FileNotFoundError:
+        return []
+
+
+def load_sweep(name_or_path: str | os.PathLike) -> Sweep:
+    """Read and check a sweep file (by path, or a bundled sweep's name).
+
+    Raises:
+        InputError: no such file, unreadable TOML, an unknown key, a bad value, or a base
+            scenario that cannot be found; one line naming the file and the key.
+    """
+    path = Path(name_or_path)
+    if path.suffix != ".toml" and not path.exists():
+        found = find_sweep(str(name_or_path))
+        if found is None:
+            bundled = ", ".join(p.stem for p in bundled_sweeps()) or "none"
+            raise InputError(f"{name_or_path}: no such sweep; bundled ones are {bundled}")
+        path = found
+    if not path.is_file():
+        raise InputError(f"{path}: no such sweep file")
+    try:
+        table = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: not valid TOML ({exc})") from None
+    except OSError as exc:
+        raise InputError(f"{path}: not readable ({exc.strerror})") from None
+    return sweep_from_dict(table, path)
+
+
+def sweep_from_dict(table: dict[str, Any], path: Path) -> Sweep:
+    """Build a :class:`Sweep` from parsed TOML read from ``path`` (errors name it)."""
+
+    def fail(message: str):
+        raise InputError(f"{path}: {message}")
+
+    unknown = sorted(set(table) - set(_SWEEP_KEYS))
+    if unknown:
+        fail(f"unknown key {unknown[0]!r}; valid keys are {', '.join(_SWEEP_KEYS)}")
+    if "base" not in table:
+        fail("missing required key 'base' (a scenario name or a scenario TOML path)")
+    if not isinstance(table["base"], str):
+        fail(f"base: expected a string, got {table['base']!r}")
+    description = table.get("description", "")
+    if not isinstance(description, str):
+        fail(f"description: expected a string, got {description!r}")
+    mode = table.get("mode", "grid")
+    if mode not in ("grid", "zip"):
+        fail(f"mode: {mode!r} is not one of 'grid', 'zip'")
+    repeats = table.get("repeats", 1)
+    if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
+        fail(f"repeats: expected an integer >= 1, got {repeats!r}")
+    metrics = table.get("metrics", list(KEY_METRICS))
+    if not isinstance(metrics, list) or not all(isinstance(m, str) for m in metrics):
+        fail(f"metrics: expected an array of strings (column patterns), got {metrics!r}")
+    raw_axes = table.get("axis", [])
+    if not isinstance(raw_axes, list) or not all(isinstance(a, dict) for a in raw_axes):
+        fail("axis: expected an array of tables ([[axis]])")
+    axes = tuple(_axis(raw, f"axis {i + 1}", fail) for i, raw in enumerate(raw_axes))
+    names = [axis.name for axis in axes]
+    for name in names:
+        if names.count(name) > 1:
+            fail(f"axis name {name!r} is used twice; give one axis a 'name'")
+    if mode == "zip" and len({len(axis.values) for axis in axes}) > 1:
+        sizes = ", ".join(f"{axis.name}: {len(axis.values)}" for axis in axes)
+        fail(f"mode = 'zip' takes axes of equal length, got {sizes}")
+    return Sweep(
+        name=path.stem,
+        path=path,
+        base=_base_path(table["base"], path),
+        axes=axes,
+        mode=mode,
+        repeats=repeats,
+        metrics=tuple(metrics),
+        description=description,
+    )
+
+
+def _base_path(base: str, sweep_path: Path) -> Path:
+    """A scenario name (looked up like ``wam-mic run NAME``) or a path relative to the sweep."""
+    candidate = (sweep_path.parent / base).resolve()
+    if base.endswith(".toml") or "/" in base or candidate.is_file():
+        if not candidate.is_file():
+            raise InputError(f"{sweep_path}: base: no such scenario file {base!r}")
+        return candidate
+    found = find_scenario(base)
+    if found is None:
+        raise InputError(f"{sweep_path}: base: no such scenario {base!r}")
+    return found.resolve()
+
+
+def _axis(raw: dict[str, Any], where: str, fail) -> Axis:
+    unknown = sorted(set(raw) - set(_AXIS_KEYS))
+    if unknown:
+        fail(f"{where}: unknown key {unknown[0]!r}; valid keys are {', '.join(_AXIS_KEYS)}")
+    keys = raw.get("key")
+    if isinstance(keys, str):
+        keys = [keys]
+    if not keys or not isinstance(keys, list) or not all(isinstance(k, str) and k for k in keys):
+        fail(f"{where}: key: expected a dotted scenario key or an array of them, got {keys!r}")
+    for key in keys:
+        if any(part == "" for part in key.split(".")):
+            fail(f"{where}: key: {key!r} is not a dotted path")
+    name = raw.get("name", "+".join(keys))
+    if not isinstance(name, str) or not name:
+        fail(f"{where}: name: expected a non-empty string, got {name!r}")
+    where = f"{where} ({name})"
+    given = [k for k in ("values", "linspace", "logspace") if k in raw]
+    if len(given) != 1:
+        fail(f"{where}: needs exactly one of values, linspace, logspace, got {len(given)}")
+    spacing: Literal["values", "linear", "log"]
+    if given[0] == "values":
+        values = raw["values"]
+        if not isinstance(values, list) or not values:
+            fail(f"{where}: values: expected a non-empty array")
+        spacing = "values"
+    else:
+        values = _spaced(raw[given[0]], given[0], f"{where}: {given[0]}", fail)
+        spacing = "linear" if given[0] == "linspace" else "log"
+    magnitudes = directions = None
+    if "along" in raw:
+        magnitudes, directions, values = _along(raw["along"], values, f"{where}: along", fail)
+    return Axis(
+        name=name,
+        keys=tuple(keys),
+        values=tuple(values),
+        spacing=spacing,
+        magnitudes=magnitudes,
+        directions=directions,
+    )
+
+
+def _spaced(spec: Any, kind: str, where: str, fail) -> list:
+    if (
+        not isinstance(spec, list)
+        or len(spec) != 3
+        or not all(_is_number(v) for v in spec)
+        or not isinstance(spec[2], int)
+    ):
+        fail(f"{where}: expected [a, b, n] with numbers a, b and an integer n, got {spec!r}")
+    a, b, n = spec
+    if n < 1 or not (math.isfinite(a) and math.isfinite(b)):
+        fail(f"{where}: needs finite a, b and n >= 1, got {spec!r}")
+    if kind == "logspace":
+        if a <= 0 or b <= 0:
+            fail(f"{where}: a and b are the end values and must be > 0, got {spec!r}")
+        return [_round(v) for v in np.geomspace(a, b, n)]
+    values = np.linspace(a, b, n)
+    if isinstance(a, int) and isinstance(b, int) and np.all(values == np.round(values)):
+        return [int(v) for v in values]
+    return [_round(v) for v in values]
+
+
+def _round(value: float) -> float:
+    """12 significant digits: 0.05, not geomspace's 0.049999999999999996."""
+    return float(f"{value:.12g}")
+
+
+def _along(spec: Any, magnitudes: list, where: str, fail):
+    if not all(_is_number(m) for m in magnitudes):
+        fail(f"{where}: takes numeric magnitudes as the axis's values")
+    ok = isinstance(spec, list) and spec and all(isinstance(d, list) and d for d in spec)
+    if not ok or not all(_is_number(x) for d in spec for x in d):
+        fail(f"{where}: expected an array of direction vectors, got {spec!r}")
+    out_m, out_d, values = [], [], []
+    for direction in spec:
+        norm = math.sqrt(sum(x * x for x in direction))
+        if norm == 0 or not math.isfinite(norm):
+            fail(f"{where}: {direction!r} is not a direction")
+        for magnitude in magnitudes:
+            out_m.append(float(magnitude))
+            out_d.append(tuple(float(x) for x in direction))
+            values.append([float(magnitude * x / norm) for x in direction])
+    return tuple(out_m), tuple(out_d), values
+
+
+def read_base(sweep: Sweep) -> dict[str, Any]:
+    """The base scenario's parsed TOML table.
+
+    Raises:
+        InputError: unreadable, not TOML, or not a valid scenario.
+    """
+    try:
+        table = tomllib.loads(sweep.base.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"{sweep.base}: not valid TOML ({exc})") from None
+    except OSError as exc:
+        raise InputError(f"{sweep.base}: not readable ({exc.strerror})") from None
+    scenario_from_dict(
+        copy.deepcopy(table),
+        name=sweep.base.stem,
+        base_dir=sweep.base.parent,
+        source=str(sweep.base),
+    )
+    return table
+
+
+def set_key(table: dict[str, Any], key: str, value: Any) -> None:
+    """Set the dotted ``key`` (list items by index) of a parsed TOML ``table`` in place,
+    creating missing tables on the way.
+
+    Raises:
+        InputError: the path runs through a value that is not a table or list, or names a
+            list item that does not exist (the message names the part).
+    """
+    parts = key.split(".")
+    node: Any = table
+    for depth, part in enumerate(parts):
+        last = depth == len(parts) - 1
+        here = ".".join(parts[:depth]) or "the scenario"
+        if isinstance(node, list):
+            if not part.isdigit() or int(part) >= len(node):
+                raise InputError(f"{here} has {len(node)} item(s); no item {part!r}")
+            index: int | str = int(part)
+        elif isinstance(node, dict):
+            index = part
+            if not last and part not in node:
+                if parts[depth + 1].isdigit():
+                    raise InputError(f"{'.'.join(parts[: depth + 1])}: no such list to index")
+                node[part] = {}
+        else:
+            raise InputError(f"{here} is a value, not a table or list")
+        if last:
+            node[index] = copy.deepcopy(value)
+        else:
+            node = node[index]
+
+
+def _scenario(sweep: Sweep, base: dict[str, Any], settings) -> Scenario:
+    """The base with ``settings`` ((key, value), ...) set, read by the scenario loader."""
+    table = copy.deepcopy(base)
+    for key, value in settings:
+        try:
+            set_key(table, key, value)
+        except InputError as exc:
+            raise InputError(f"{key}: {exc}") from None
+    return scenario_from_dict(
+        table, name=sweep.base.stem, base_dir=sweep.base.parent, source=str(sweep.base)
+    )
+
+
+def resolve(sweep: Sweep, runs_dir: str | os.PathLike) -> tuple[Variant, ...]:
+    """Every variant of ``sweep``, each validated by the scenario loader; ``runs_dir`` is
+    the folder that holds the runs (``OUT/runs``), against which ``scenario.toml``'s
+    demonstration paths are written (so the hash is that of the file as written).
+
+    Raises:
+        InputError: the base scenario is invalid, or a variant is: the message names the
+            sweep file, the axis and the variant, then the scenario loader's error.
+    """
+    base = read_base(sweep)
+    run_dir = Path(runs_dir) / "_"  # every run folder sits at this depth
+    variants: list[Variant] = []
+    for combination, choice in enumerate(sweep.combinations()):
+        settings = [
+            (key, axis.values[i])
+            for axis, i in zip(sweep.axes, choice, strict=True)
+            for key in axis.keys
+        ]
+        try:
+            scenario = _scenario(sweep, base, settings)
+        except InputError as exc:
+            culprit = _culprit(sweep, base, choice)
+            label = _label(sweep.axes, choice)
+            raise InputError(
+                f"{sweep.path}: {culprit}, variant {combination + 1} ({label}): {exc}"
+            ) from None
+        for repeat in range(sweep.repeats):
+            seeded = dataclasses.replace(scenario, seed=scenario.seed + repeat)
+            toml = seeded.to_toml(run_dir)
+            digest = hashlib.sha256(f"{toml}\n# seed {seeded.seed}\n".encode()).hexdigest()
+            variants.append(
+                Variant(
+                    index=len(variants),
+                    choice=tuple(choice),
+                    repeat=repeat,
+                    scenario=seeded,
+                    toml=toml,
+                    hash=digest[:16],
+                )
+            )
+    return tuple(variants)
+
+
+def _culprit(sweep: Sweep, base: dict[str, Any], choice) -> str:
+    """Which axis makes a variant invalid: the first that is invalid on its own, else all."""
+    for n, (axis, i) in enumerate(zip(sweep.axes, choice, strict=True)):
+        try:
+            _scenario(sweep, base, [(key, axis.values[i]) for key in axis.keys])
+        except InputError:
+            return f"axis {n + 1} ({axis.name})"
+    return "axes " + ", ".join(f"{n + 1} ({a.name})" for n, a in enumerate(sweep.axes))

@@ -1,0 +1,166 @@
+"""One variant run in a worker process, from data alone: no path of the driver's machine.
+
+A :class:`Task` carries the resolved scenario as TOML text and names its demonstrations by
+SHA-256; the :data:`Bundle` (sent once per worker) carries their bytes. The worker writes
+them into a folder of its own, points the scenario at them, runs it and returns an
+:class:`Outcome`: the summary, or the error, and (with recordings) the review files' bytes.
+The same function serves every backend, so the results do not depend on which one ran them.
+"""
+
+from __future__ import annotations
+
+import atexit
+import os
+import shutil
+import signal
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from wam_mic.errors import InputError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+Bundle = dict[str, tuple[str, bytes]]
+"""Demonstration files by SHA-256: ``sha256 -> (file name, bytes)``."""
+
+
+@dataclass(frozen=True)
+class Task:
+    """What a worker needs to run one variant."""
+
+    hash: str
+    """The variant's hash (its run folder's name)."""
+    name: str
+    """The scenario's name."""
+    toml: str
+    """The resolved scenario (``scenario.toml``'s text)."""
+    demonstrations: tuple[tuple[str, str], ...]
+    """Per entry of ``demonstrations.files``: (its text in the scenario, SHA-256)."""
+    recordings: bool = False
+    """Also return the run's figures and Rerun recording."""
+    rate: float = 100.0
+    """Recording samples per simulated second, [Hz]."""
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What a worker returns for one variant."""
+
+    hash: str
+    status: str
+    """``"ok"`` (or the summary's own ``status``), ``"bad_input"`` (an
+    :class:`~wam_mic.errors.InputError`) or ``"error"`` (any other exception)."""
+    elapsed_s: float
+    """Wall time of the whole variant in the worker: load, fit, simulate, summarise, [s]."""
+    summary: dict[str, Any] | None = None
+    """The run's summary (``None`` when it failed)."""
+    error: str | None = None
+    """One line: what went wrong."""
+    files: dict[str, bytes] = field(default_factory=dict)
+    """Review files by path relative to the run folder (``figures/fig4.png``,
+    ``recording.rrd``), with recordings only."""
+
+
+_folder: Path | None = None
+_written: dict[str, Path] = {}
+_limited = False
+
+
+def initialise(ignore_sigint: bool = True) -> None:
+    """Prepare a worker process: one BLAS/OpenMP thread (one run per core, and the same
+    floating-point reductions in every worker), and SIGINT left to the driver, which stops
+    the workers itself."""
+    global _limited
+    if ignore_sigint:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if not _limited:
+        for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ.setdefault(name, "1")  # libraries loaded later (scikit-learn's OpenMP)
+        import numpy  # noqa: F401  - load the BLAS libraries so that the limit reaches them
+        import scipy.linalg  # noqa: F401
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(limits=1)
+        _limited = True
+
+
+def _materialise(bundle: Bundle, digest: str) -> Path:
+    """The local file holding the demonstration ``digest`` (written once per process)."""
+    global _folder
+    if digest not in _written:
+        if _folder is None:
+            _folder = Path(tempfile.mkdtemp(prefix="wam_mic_sweep_"))
+            atexit.register(shutil.rmtree, _folder, ignore_errors=True)
+        name, data = bundle[digest]
+        path = _folder / digest[:16] / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(data)
+        _written[digest] = path
+    return _written[digest]
+
+
+def run_task(task: Task, bundle: Bundle) -> Outcome:
+    """Run one variant; every failure is caught and returned as the outcome's status."""
+    started = time.perf_counter()
+    local: dict[str, str] = {}
+    try:
+        from wam_mic.experiments.run import run
+        from wam_mic.experiments.scenario import scenario_from_dict
+
+        initialise(ignore_sigint=False)
+        local = {str(_materialise(bundle, sha)): text for text, sha in task.demonstrations}
+        table = tomllib.loads(task.toml)
+        table.setdefault("demonstrations", {})["files"] = list(local)
+        folder = next(iter(local), ".")
+        scenario = scenario_from_dict(
+            table, name=task.name, base_dir=Path(folder).parent, source=f"variant {task.hash}"
+        )
+        result = run(scenario)
+        files = _review_files(result, task.rate) if task.recordings else {}
+        summary = result.summary
+        status = summary.get("status", "ok") if isinstance(summary, dict) else "ok"
+        return Outcome(task.hash, str(status), time.perf_counter() - started, summary, None, files)
+    except InputError as exc:
+        status, message = "bad_input", str(exc)
+    except Exception as exc:  # a failed variant is recorded; the sweep goes on
+        status, message = "error", f"{type(exc).__name__}: {exc}"
+    for path, text in local.items():  # name the files as the scenario does, not the copies
+        message = message.replace(path, text)
+    message = " ".join(message.split())
+    return Outcome(task.hash, status, time.perf_counter() - started, None, message)
+
+
+def _review_files(result, rate: float) -> dict[str, bytes]:
+    from wam_mic.review import write_figures, write_recording
+
+    with tempfile.TemporaryDirectory(prefix="wam_mic_review_") as tmp:
+        folder = Path(tmp)
+        write_figures(result, folder / "figures")
+        write_recording(result, folder / "recording.rrd", rate=rate)
+        return {
+            path.relative_to(folder).as_posix(): path.read_bytes()
+            for path in sorted(folder.rglob("*"))
+            if path.is_file()
+        }
+
+
+_bundle: Bundle = {}
+
+
+def initialise_pool_worker(bundle: Bundle) -> None:
+    """``ProcessPoolExecutor`` initializer: keep the demonstrations, then :func:`initialise`."""
+    global _bundle
+    _bundle = bundle
+    initialise()
+
+
+def run_pool_task(task: Task) -> Outcome:
+    """:func:`run_task` with the bundle the pool worker was initialised with."""
+    return run_task(task, _bundle)
