@@ -97,6 +97,18 @@ def test_fig5_shades_each_perturbation(perturbed):
             assert span.get_width() == pytest.approx(pulse.duration, abs=2e-3)
     error = perturbed.log.x - perturbed.log.command.x_des
     np.testing.assert_array_equal(figure.axes[0].get_lines()[0].get_ydata(), error[:, 0])
+    # The unperturbed run's error beside, and a dashed line at each recovery.
+    reference = perturbed.unperturbed.x - perturbed.unperturbed.command.x_des
+    np.testing.assert_array_equal(figure.axes[0].get_lines()[1].get_ydata(), reference[:, 0])
+    recovered = [
+        p["start_s"] + p["duration_s"] + p["recovery_s"]
+        for p in perturbed.summary["perturbations"]
+        if p["recovery_s"] is not None
+    ]
+    dashed = [
+        line.get_xdata()[0] for line in figure.axes[0].get_lines() if line.get_linestyle() == "--"
+    ]
+    assert dashed == pytest.approx(recovered, abs=1e-9)
 
 
 def test_fig6_two_standard_deviation_ellipses(baseline):

@@ -50,32 +50,104 @@ def gain_peaks(log: TickLog) -> dict:
     }
 
 
-def perturbation_responses(log: TickLog, pulses, settle: float = 0.5) -> list[dict]:
-    """For each pulse, how far it pushed the EE off its desired state, per axis, [m].
+RECOVERY_RADIUS = 0.01
+"""[m]: a perturbed EE has recovered once back within this distance of the unperturbed run."""
+RECOVERY_HOLD = 0.5
+"""[s]: ... and stays there this long."""
 
-    The deviation is the change of the tracking error ``x - x_des`` from its value at the
-    pulse's onset, largest while the pulse acts and for ``settle`` seconds after: what the
-    push did, without the tracking error (or an earlier push's remains) already there.
+
+def perturbation_responses(
+    log: TickLog, pulses, reference: TickLog | None = None, settle: float = 0.5
+) -> list[dict]:
+    """For each pulse, how far it pushed the EE, per axis, [m], and how long it took back.
+
+    With ``reference``, the same run without any pulse (same ticks): the deviation is
+    ``|x - x_ref|``, largest from the pulse's onset until the next pulse starts or the run
+    ends, and ``recovery_s`` is the time from the pulse's end until the EE is back within
+    :data:`RECOVERY_RADIUS` of the unperturbed run and stays there :data:`RECOVERY_HOLD`
+    (``None`` if it never is: the run ends first). The share of the pulse's ticks whose
+    torque demand was clipped is ``saturated_fraction`` (WAM runs; ``None`` otherwise).
+
+    Without ``reference``, the deviation is the change of the tracking error ``x - x_des``
+    from its value at the onset, while the pulse acts and ``settle`` s after, and there is no
+    ``recovery_s``.
     """
     out = []
-    error = log.x - log.command.x_des
+    starts = sorted(float(p.start) for p in pulses)
     for pulse in pulses:
         pulse: ForcePulse
-        window = (log.time >= pulse.start) & (log.time <= pulse.start + pulse.duration + settle)
-        if np.any(window):
-            onset = error[np.argmax(window)]
-            deviation = np.abs(error[window] - onset).max(axis=0)
-        else:  # the pulse starts after the run
-            deviation = np.zeros(3)
-        out.append(
-            {
-                "start_s": float(pulse.start),
-                "duration_s": float(pulse.duration),
-                "force_N": [float(f) for f in pulse.force],
-                "max_deviation_m": _per_axis(deviation),
-            }
+        following = [s for s in starts if s > pulse.start]
+        end_window = following[0] if following else np.inf
+        entry = {
+            "start_s": float(pulse.start),
+            "duration_s": float(pulse.duration),
+            "force_N": [float(f) for f in pulse.force],
+        }
+        if reference is not None:
+            window = (log.time >= pulse.start) & (log.time < end_window)
+            distance = log.x - reference.x
+            deviation = np.abs(distance[window]).max(axis=0) if window.any() else np.zeros(3)
+            entry["max_deviation_m"] = _per_axis(deviation)
+            entry["recovery_s"] = _recovery(log.time, distance, pulse.start + pulse.duration)
+        else:
+            error = log.x - log.command.x_des
+            window = (log.time >= pulse.start) & (log.time <= pulse.start + pulse.duration + settle)
+            if np.any(window):
+                onset = error[np.argmax(window)]
+                deviation = np.abs(error[window] - onset).max(axis=0)
+            else:  # the pulse starts after the run
+                deviation = np.zeros(3)
+            entry["max_deviation_m"] = _per_axis(deviation)
+        acting = pulse.active(log.time)
+        entry["saturated_fraction"] = (
+            float(np.mean(log.saturated[acting]))
+            if log.saturated is not None and acting.any()
+            else None
         )
+        out.append(entry)
     return out
+
+
+def _recovery(time: np.ndarray, distance: np.ndarray, released: float) -> float | None:
+    """Seconds from ``released`` until ``|distance|`` (N, 3) is within the radius for good
+    (at least :data:`RECOVERY_HOLD`), or ``None``."""
+    after = time >= released
+    if not after.any():
+        return None
+    t = time[after]
+    inside = np.linalg.norm(distance[after], axis=1) <= RECOVERY_RADIUS
+    outside = np.flatnonzero(~inside)
+    # For each tick, until when the EE stays inside: the next outside tick, or the run's end.
+    following = np.searchsorted(outside, np.arange(len(t)), side="right")
+    stays_until = np.append(t[outside], t[-1])[following]
+    recovered = np.flatnonzero(inside & (stays_until - t >= RECOVERY_HOLD - 1e-9))
+    return float(t[recovered[0]] - released) if len(recovered) else None
+
+
+def limits(log: TickLog, q_min: np.ndarray, q_max: np.ndarray) -> dict:
+    """How close the arm came to its physical limits (WAM runs).
+
+    Returns:
+        ``min_joint_margin_rad`` per joint (the smallest distance to either end of its range
+        over the run; negative = overrun), ``saturated_fraction`` of the ticks whose torque
+        demand was clipped, ``peak_ee_speed_mps`` and ``peak_ee_acceleration_mps2`` (central
+        differences of the logged EE velocity).
+    """
+    margin = np.minimum(log.q - q_min, q_max - log.q).min(axis=0)
+    return {
+        "min_joint_margin_rad": [float(v) for v in margin],
+        "saturated_fraction": float(np.mean(log.saturated)),
+        **ee_peaks(log),
+    }
+
+
+def ee_peaks(log: TickLog) -> dict:
+    """Peak EE speed [m/s] and acceleration [m/s^2] over the run."""
+    acceleration = np.gradient(log.xd, log.time, axis=0) if len(log) > 1 else np.zeros((1, 3))
+    return {
+        "peak_ee_speed_mps": float(np.linalg.norm(log.xd, axis=1).max()),
+        "peak_ee_acceleration_mps2": float(np.linalg.norm(acceleration, axis=1).max()),
+    }
 
 
 def probe_gains(policy, points: np.ndarray, distances) -> list[dict]:
@@ -93,3 +165,24 @@ def probe_gains(policy, points: np.ndarray, distances) -> list[dict]:
         }
         for i, (d, p, kp, kv) in enumerate(zip(distances, points, k_P, k_V, strict=True))
     ]
+
+
+JOINT_OVERRUN = 0.02
+"""[rad]: a joint past its range by more than this has gone through a hard stop."""
+
+
+def status(summary: dict) -> tuple[str, list[str]]:
+    """``"ok"`` or ``"degraded"``, and why: a joint past its range by more than
+    :data:`JOINT_OVERRUN`, ticks without a valid tracker sample, MuJoCo warnings (a reset or
+    an unstable simulation), a non-finite state."""
+    reasons = []
+    margins = (summary.get("limits") or {}).get("min_joint_margin_rad") or []
+    for j, margin in enumerate(margins):
+        if margin < -JOINT_OVERRUN:
+            reasons.append(f"joint {j + 1} overran its range by {-margin:.3f} rad")
+    lost = (summary.get("tracker") or {}).get("lost_ticks", 0)
+    if lost:
+        reasons.append(f"tracker lost for {lost} ticks (held compliant)")
+    for name, count in (summary.get("mujoco_warnings") or {}).items():
+        reasons.append(f"MuJoCo warning {name} x{count}")
+    return ("ok" if not reasons else "degraded"), reasons

@@ -59,6 +59,9 @@ class RunResult:
     """The uncertainty probe points p1, p2, ... (K, 3), [m]."""
     summary: dict
     """The content of ``summary.json``."""
+    unperturbed: TickLog | None = None
+    """The same run without its perturbations (``None`` if it has none): the reference of
+    each pulse's deviation and recovery."""
 
     @property
     def seed(self) -> int:
@@ -259,29 +262,32 @@ def run(
     if planned is not None:
         planned(float(ticks[-1]), len(ticks))
     tracked = tracker(scenario).track(ticks, hand, random_streams(seed)["tracker"])
-    guarded = TrackingLossGuard(
-        policy, far_field_command(gp), loss_ramp=scenario.sensor.loss_ramp, dt=dt
-    )
-    started = _time.perf_counter()
-    if scenario.plant.kind == "pointmass":
-        log = simulate_pointmass(
-            guarded,
-            hand,
-            dt=dt,
-            duration=duration,
-            perturbations=pulses,
-            tracked=tracked,
-            progress=progress,
-        )
-    else:
+    far_field = far_field_command(gp)
+    scene = None
+    if scenario.plant.kind == "wam":
         # Imported here: the unit-mass runs need neither MuJoCo nor Pinocchio.
-        from wam_mic.control.impedance import ControlMode
         from wam_mic.sim.scene import build_scene
-        from wam_mic.sim.wam import WamRunConfig, simulate_wam
 
         scene = build_scene(scene_config(scenario))
+
+    def simulate(pulses, progress=None, monitor=None) -> tuple[TickLog, TrackingLossGuard]:
+        guarded = TrackingLossGuard(policy, far_field, loss_ramp=scenario.sensor.loss_ramp, dt=dt)
+        if scene is None:
+            log = simulate_pointmass(
+                guarded,
+                hand,
+                dt=dt,
+                duration=duration,
+                perturbations=pulses,
+                tracked=tracked,
+                progress=progress,
+            )
+            return log, guarded
+        from wam_mic.control.impedance import ControlMode
+        from wam_mic.sim.wam import WamRunConfig, simulate_wam
+
         log = simulate_wam(
-            policy,
+            guarded,
             hand,
             scene=scene,
             config=WamRunConfig(mode=ControlMode(scenario.plant.compensation)),
@@ -289,8 +295,15 @@ def run(
             perturbations=pulses,
             progress=progress,
             monitor=monitor,
+            tracked=tracked,
         )
+        return log, guarded
+
+    started = _time.perf_counter()
+    log, guarded = simulate(pulses, progress, monitor)
     wall_time = _time.perf_counter() - started
+    # The same run without its pulses, once, against which every pulse's response is measured.
+    unperturbed = simulate([])[0] if pulses else None
     probed = {scenario.policy.kind: policy}
     if scenario.uncertainty.compare_baseline:
         probed["gp"] = gp
@@ -298,9 +311,17 @@ def run(
             probed["gmm"] = gmm_policy(scenario, demos, gp)
     distances = scenario.uncertainty.distances
     probes = {kind: metrics.probe_gains(p, points, distances) for kind, p in probed.items()}
-    summary = _summary(scenario, seed, log, reference, probes, pulses, wall_time)
+    summary = _summary(scenario, seed, log, reference, probes, pulses, wall_time, unperturbed)
     summary["tracker"] = {"lost_ticks": guarded.lost_ticks}
-    return RunResult(scenario, log, reference, demos, policy, points, summary)
+    if scene is not None:
+        q_range = scene.model.jnt_range[: log.q.shape[1]]
+        summary["limits"] = metrics.limits(log, q_range[:, 0], q_range[:, 1])
+    else:
+        summary["limits"] = metrics.ee_peaks(log)
+    summary["status"], summary["status_reasons"] = metrics.status(summary)
+    return RunResult(
+        scenario, log, reference, demos, policy, points, summary, unperturbed=unperturbed
+    )
 
 
 def _check_fits(scenario: Scenario, duration: float, dt: float, max_ticks: int | None) -> None:
@@ -325,7 +346,7 @@ def _check_fits(scenario: Scenario, duration: float, dt: float, max_ticks: int |
         )
 
 
-def _summary(scenario, seed, log, reference, probes, pulses, wall_time) -> dict:
+def _summary(scenario, seed, log, reference, probes, pulses, wall_time, unperturbed) -> dict:
     simulated = float(log.time[-1] - log.time[0])
     summary = {
         "scenario": scenario.name,
@@ -341,7 +362,7 @@ def _summary(scenario, seed, log, reference, probes, pulses, wall_time) -> dict:
         "ticks": len(log),
         "tracking": metrics.tracking(log, reference) if scenario.hand.kind == "playback" else None,
         "gains": metrics.gain_peaks(log),
-        "perturbations": metrics.perturbation_responses(log, pulses),
+        "perturbations": metrics.perturbation_responses(log, pulses, unperturbed),
         "uncertainty": {"points": probes},
         "torques": None
         if log.tau is None

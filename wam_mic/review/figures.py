@@ -143,8 +143,16 @@ def _pulses(log) -> list[tuple[float, float]]:
 
 def figure_5(result: RunResult) -> Figure:
     """Fig. 5: position (left) and velocity (right) tracking errors ``x - x_des``,
-    ``xd - xd_des`` per axis, with the perturbations shaded."""
+    ``xd - xd_des`` per axis, with the perturbations shaded; a dashed line marks each pulse's
+    recovery (back within 1 cm of the unperturbed run for good; ``summary.json``'s
+    ``recovery_s``), and the unperturbed run's errors are drawn thin beside."""
     log = result.log
+    recoveries = [
+        p["start_s"] + p["duration_s"] + p["recovery_s"] - log.time[0]
+        for p in result.summary["perturbations"]
+        if p.get("recovery_s") is not None
+    ]
+    unperturbed = result.unperturbed
     t = _time(log)
     errors = (
         ("position error [m]", log.x - log.command.x_des, "Position error $x - \\hat{x}$"),
@@ -170,6 +178,27 @@ def figure_5(result: RunResult) -> Figure:
                     label="perturbation" if k == 0 else None,
                 )
             ax.plot(t, values[:, row], color=_AXIS[row], linewidth=1.4)
+            if unperturbed is not None:
+                reference = (
+                    unperturbed.x - unperturbed.command.x_des
+                    if col == 0
+                    else unperturbed.xd - unperturbed.command.xd_des
+                )
+                ax.plot(
+                    t,
+                    reference[:, row],
+                    color="0.35",
+                    linewidth=0.7,
+                    label="unperturbed" if row == 0 else None,
+                )
+            for k, recovered in enumerate(recoveries):
+                ax.axvline(
+                    recovered,
+                    color="k",
+                    linestyle="--",
+                    linewidth=0.9,
+                    label="recovered (1 cm)" if k == 0 and row == 0 else None,
+                )
             ax.axhline(0.0, color="0.3", linewidth=0.6)
             ax.set_ylabel(f"{_LABELS[row]}: {unit}")
             ax.grid(alpha=0.3)

@@ -1,0 +1,90 @@
+"""Summary metrics against signals whose answers are known by construction."""
+
+import numpy as np
+import pytest
+
+from wam_mic.experiments import metrics
+from wam_mic.policy import ImpedanceCommand
+from wam_mic.sim.log import TickLog
+from wam_mic.sim.playback import ForcePulse
+
+DT = 1e-3
+
+
+def _log(x: np.ndarray, saturated=None) -> TickLog:
+    n = len(x)
+    zeros = np.zeros((n, 3))
+    command = ImpedanceCommand(
+        x_des=zeros,
+        xd_des=zeros,
+        K_P=np.zeros((n, 3, 3)),
+        K_V=np.zeros((n, 3, 3)),
+        variance=np.ones((n, 6)),
+        energy=np.ones((n, 3)),
+    )
+    return TickLog(
+        time=np.arange(n) * DT,
+        hand=zeros,
+        x=x,
+        xd=np.gradient(x, DT, axis=0),
+        command=command,
+        u=zeros,
+        f_ext=zeros,
+        saturated=saturated,
+    )
+
+
+def test_recovery_is_back_within_1cm_for_half_a_second():
+    x = np.zeros((4001, 3))
+    x[1000:2000, 0] = 0.05  # pushed 5 cm from 1.0 s to 2.0 s
+    x[2200:2300, 1] = 0.02  # out again briefly at 2.2 s
+    reference = _log(np.zeros_like(x))
+    pulse = ForcePulse(1.0, 0.1, np.array([10.0, 0.0, 0.0]))
+    (response,) = metrics.perturbation_responses(_log(x), [pulse], reference)
+    assert response["max_deviation_m"] == pytest.approx({"x1": 0.05, "x2": 0.02, "x3": 0.0})
+    # Released at 1.1 s; inside from 2.0 s but out at 2.2 s; inside for good from 2.3 s.
+    assert response["recovery_s"] == pytest.approx(2.3 - 1.1, abs=1e-9)
+
+
+def test_no_recovery_when_the_run_ends_first_and_windows_end_at_the_next_pulse():
+    x = np.zeros((3001, 3))
+    x[1000:2000, 2] = 0.3
+    x[2000:2700, 2] = 0.004  # within 1 cm, but only 0.7 s ... then out
+    x[2700:, 2] = 0.5
+    pulses = [ForcePulse(1.0, 0.1), ForcePulse(2.5, 0.1)]
+    first, second = metrics.perturbation_responses(_log(x), pulses, _log(np.zeros_like(x)))
+    assert first["max_deviation_m"]["x3"] == pytest.approx(0.3)  # not the 0.5 after 2.5 s
+    assert first["recovery_s"] == pytest.approx(2.0 - 1.1, abs=1e-9)
+    assert second["max_deviation_m"]["x3"] == pytest.approx(0.5)
+    assert second["recovery_s"] is None  # out to the end
+
+
+def test_saturation_during_each_pulse_and_joint_margins():
+    x = np.zeros((2001, 3))
+    saturated = np.zeros(2001, dtype=bool)
+    saturated[1000:1025] = True  # the first quarter of a 100-tick pulse
+    log = _log(x, saturated)
+    (response,) = metrics.perturbation_responses(log, [ForcePulse(1.0, 0.1)], _log(x))
+    assert response["saturated_fraction"] == pytest.approx(0.25)
+    q = np.zeros((2001, 2))
+    q[500, 0], q[700, 1] = 1.9, -2.1
+    limited = TickLog(**{**log.__dict__, "q": q})
+    margins = metrics.limits(limited, np.array([-2.0, -2.0]), np.array([2.0, 2.0]))
+    assert margins["min_joint_margin_rad"] == pytest.approx([0.1, -0.1])
+    assert margins["saturated_fraction"] == pytest.approx(25 / 2001)
+
+
+def test_status_names_every_reason():
+    summary = {
+        "limits": {"min_joint_margin_rad": [0.1, -0.05, -0.01]},
+        "tracker": {"lost_ticks": 200},
+        "mujoco_warnings": {"mjWARN_BADQACC": 3},
+    }
+    status, reasons = metrics.status(summary)
+    assert status == "degraded"
+    assert reasons == [
+        "joint 2 overran its range by 0.050 rad",
+        "tracker lost for 200 ticks (held compliant)",
+        "MuJoCo warning mjWARN_BADQACC x3",
+    ]
+    assert metrics.status({"limits": {"min_joint_margin_rad": [0.1]}}) == ("ok", [])
