@@ -37,6 +37,7 @@ import numpy as np
 import scipy.linalg
 from scipy.linalg.blas import dtrsv
 from scipy.spatial.distance import cdist
+from threadpoolctl import threadpool_limits
 
 CUTOFF = 6.0
 """Radius beyond which an inducing input is dropped from a query, in length scales:
@@ -118,7 +119,11 @@ class LowRankPosterior:
         tolerance: float,
     ) -> LowRankPosterior:
         """Factor ``K(X, X)`` and condition on ``residual = Y - m``, shape (T, D_out)."""
-        Phi, pivots = pivoted_cholesky(X, length_scale, signal_variance, tolerance)
+        # The factor is m matrix-vector products of (T, j): on a loaded 2-core machine BLAS
+        # threads cost more in synchronisation than they save (T = 4005: 0.15-0.4 s on one
+        # thread, 0.13-2.2 s on two), so one thread. (threadpoolctl comes with scikit-learn.)
+        with threadpool_limits(limits=1, user_api="blas"):
+            Phi, pivots = pivoted_cholesky(X, length_scale, signal_variance, tolerance)
         T, m = Phi.shape
         A = Phi.T @ Phi
         A[np.diag_indices_from(A)] += noise_variance
