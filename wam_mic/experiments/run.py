@@ -23,6 +23,7 @@ from wam_mic.policy.command import ImpedanceCommand
 from wam_mic.policy.gmr_mic import GMRParameters, GMRPolicy
 from wam_mic.policy.tracking_loss import TrackingLossGuard
 from wam_mic.policy.uncertainty_aware import UncertaintyAwareParameters, UncertaintyAwarePolicy
+from wam_mic.safety.passivity import GainShaper
 from wam_mic.sensing import Outlier, Tracker, Window
 from wam_mic.sim.log import TickLog
 from wam_mic.sim.playback import ForcePulse, HandPlayback
@@ -87,6 +88,7 @@ def gp_policy(scenario: Scenario, demos) -> UncertaintyAwarePolicy:
         signal_variance=p.signal_variance,
         noise_variance=p.noise_variance,
         mean=p.mean,
+        gp_method=p.gp_method,
     )
     used = demos[: scenario.demonstrations.gp_uses]
     policy = UncertaintyAwarePolicy(parameters)
@@ -270,8 +272,9 @@ def run(
 
         scene = build_scene(scene_config(scenario))
 
-    def simulate(pulses, progress=None, monitor=None) -> tuple[TickLog, TrackingLossGuard]:
+    def simulate(pulses, progress=None, monitor=None):
         guarded = TrackingLossGuard(policy, far_field, loss_ramp=scenario.sensor.loss_ramp, dt=dt)
+        shaper = GainShaper(scenario.safety, dt, len(ticks))
         if scene is None:
             log = simulate_pointmass(
                 guarded,
@@ -281,8 +284,9 @@ def run(
                 perturbations=pulses,
                 tracked=tracked,
                 progress=progress,
+                shaper=shaper,
             )
-            return log, guarded
+            return log, guarded, shaper
         from wam_mic.control.impedance import ControlMode
         from wam_mic.sim.wam import WamRunConfig, simulate_wam
 
@@ -296,11 +300,12 @@ def run(
             progress=progress,
             monitor=monitor,
             tracked=tracked,
+            shaper=shaper,
         )
-        return log, guarded
+        return log, guarded, shaper
 
     started = _time.perf_counter()
-    log, guarded = simulate(pulses, progress, monitor)
+    log, guarded, shaper = simulate(pulses, progress, monitor)
     wall_time = _time.perf_counter() - started
     # The same run without its pulses, once, against which every pulse's response is measured.
     unperturbed = simulate([])[0] if pulses else None
@@ -313,6 +318,12 @@ def run(
     probes = {kind: metrics.probe_gains(p, points, distances) for kind, p in probed.items()}
     summary = _summary(scenario, seed, log, reference, probes, pulses, wall_time, unperturbed)
     summary["tracker"] = {"lost_ticks": guarded.lost_ticks}
+    summary["passivity"] = {
+        "injected_energy_J_per_kg": shaper.injected_energy(),
+        "net_injected_energy_J_per_kg": shaper.net_injected_energy(),
+        "peak_injected_power_W_per_kg": float(shaper.power.max()),
+        "tank_min_J_per_kg": None if not scenario.safety.energy_tank else float(shaper.tank.min()),
+    }
     if scene is not None:
         q_range = scene.model.jnt_range[: log.q.shape[1]]
         summary["limits"] = metrics.limits(log, q_range[:, 0], q_range[:, 1])

@@ -21,6 +21,7 @@ import tomli_w
 
 from wam_mic.assets import SCENARIOS_ENV, bundled_dir, portable_path, resolve_path, scenario_dirs
 from wam_mic.errors import InputError
+from wam_mic.safety.passivity import SafetyConfig
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -71,6 +72,12 @@ class PolicyConfig:
     """GP prior mean (see :class:`wam_mic.policy.UncertaintyAwareParameters`)."""
     optimize: bool = False
     """Learn the GP hyperparameters by maximum marginal likelihood."""
+    gp_method: Literal["low_rank", "exact"] = "low_rank"
+    """How the GP predicts: ``"low_rank"`` (default) a pivoted-Cholesky factor on the
+    demonstrated inputs that matter to 1e-12 of the signal variance (K_P, K_V within 1e-5
+    relative of the exact GP's on the bundled data, exactly the prior far away; fast enough
+    for 1 kHz with all five demonstrations); ``"exact"`` the full GP (cubic fit, a query
+    linear in the data), the paper's."""
     n_components: int = 4
     """GMM only: number of Gaussian components."""
 
@@ -187,6 +194,7 @@ class Scenario:
     perturbations: tuple[PerturbationConfig, ...] = ()
     uncertainty: UncertaintyConfig = field(default_factory=UncertaintyConfig)
     sensor: SensorConfig = field(default_factory=SensorConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
     base_dir: Path = field(default_factory=_bundled_scenarios_dir)
     """Folder against which relative paths are resolved (the scenario file's); not a
     parameter, so never recorded (outputs hold no absolute path)."""
@@ -333,6 +341,11 @@ def _check(scenario: Scenario, source: str) -> None:
     for i, outlier in enumerate(sensor.outliers):
         if outlier.time < 0:
             fail(f"sensor.outliers[{i}].time: must be >= 0 s, got {outlier.time}")
+    safety = scenario.safety
+    if safety.gain_filter_tau < 0:
+        fail(f"safety.gain_filter_tau: must be >= 0 s, got {safety.gain_filter_tau}")
+    if safety.tank_capacity <= 0 or not 0 <= safety.tank_initial <= safety.tank_capacity:
+        fail("safety: need tank_capacity > 0 and 0 <= tank_initial <= tank_capacity")
     probe = scenario.uncertainty
     if sum(d * d for d in probe.direction) == 0:
         fail("uncertainty.direction: must not be the zero vector")

@@ -9,6 +9,7 @@ import numpy as np
 from wam_mic._validate import finite_array, positive_scalar
 from wam_mic.errors import InputError
 from wam_mic.policy.command import ImpedanceCommand
+from wam_mic.safety.passivity import GainShaper
 from wam_mic.sim.log import TickLog
 from wam_mic.sim.playback import ForcePulse, HandPlayback, pulse_forces
 
@@ -27,6 +28,7 @@ def simulate_pointmass(
     chunk: int = 2000,
     tracked: np.ndarray | None = None,
     progress: Callable[[float], None] | None = None,
+    shaper: GainShaper | None = None,
 ) -> TickLog:
     """Drive a unit mass with a policy's impedance force, ``xdd = F + F_ext``.
 
@@ -48,6 +50,8 @@ def simulate_pointmass(
             ticks of the run (a tracker's output, NaN where it lost the hand); by default
             the hand itself.
         progress: called now and then with the fraction of the ticks done.
+        shaper: filters and energy-bounds the gains tick by tick, given the state (see
+            :mod:`wam_mic.safety`); the log holds the gains applied.
     """
     dt = positive_scalar(dt, "dt")
     duration = hand.duration if duration is None else positive_scalar(duration, "duration")
@@ -68,6 +72,9 @@ def simulate_pointmass(
     for n in range(len(time)):
         if progress is not None and n % report_every == 0:
             progress(n / len(time))
+        if shaper is not None:
+            applied = shaper(command[n], x[n], xd[n])
+            K_P[n], K_V[n] = applied.K_P, applied.K_V
         u[n] = K_P[n] @ (x_des[n] - x[n]) + K_V[n] @ (xd_des[n] - xd[n])
         if n + 1 < len(time):
             a = u[n] + f_ext[n]
