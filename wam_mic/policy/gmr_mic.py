@@ -5,11 +5,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import lapack
 
 from wam_mic._validate import finite_array, positive_scalar, spd_matrix
 from wam_mic.errors import InputError, NotFittedError
-from wam_mic.gains.lqr import lqr_gains
-from wam_mic.learning.gmm import GaussianMixture, GMMInit
+from wam_mic.gains.lqr import LQRSolver, lqr_gains
+from wam_mic.learning.gmm import Conditioner, GaussianMixture, GMMInit
 from wam_mic.policy.command import ImpedanceCommand
 
 N_DOF = 3
@@ -61,6 +62,13 @@ class GMRPolicy:
     - ``K_P``, ``K_V`` (3, 3) from the general infinite-horizon Riccati solution of Eq. (4),
       :func:`wam_mic.gains.lqr_gains`.
 
+    One query of shape (D_in,) (the 1 kHz loop's case) takes a per-tick path that checks only
+    its shape: GMR by :meth:`Conditioner.one <wam_mic.learning.Conditioner.one>`, the
+    Riccati solution by an :class:`~wam_mic.gains.lqr.LQRSolver` prepared for ``R`` at
+    :meth:`fit`, and nothing validated that is valid by construction. A batch takes the
+    checked general path (:meth:`GaussianMixture.condition`, :func:`lqr_gains`); the two
+    agree to round-off (tests/test_gmm.py).
+
     ``Sigma`` models the variability of the demonstrations, not the uncertainty of the
     prediction: far from the data it tends to the conditional covariance of one component
     (the one of largest log density), so the gains stay as high as near the data (Fig. 7).
@@ -83,6 +91,10 @@ class GMRPolicy:
         self._R: np.ndarray | None = None
         self._gmm: GaussianMixture | None = None
         self._n_inputs = 0
+        # The per-tick path's terms, prepared by fit().
+        self._conditioner: Conditioner | None = None
+        self._lqr: LQRSolver | None = None
+        self._energy = np.empty(N_DOF)
 
     def fit(
         self,
@@ -143,6 +155,9 @@ class GMRPolicy:
         )
         self._R = R_fit
         self._n_inputs = inputs_list[0].shape[1]
+        self._conditioner = self._gmm.conditioner(self.input_indices)
+        self._lqr = LQRSolver(R_fit)
+        self._energy = p.lambda_R * np.diag(np.linalg.inv(R_fit))
         return self
 
     @property
@@ -198,7 +213,17 @@ class GMRPolicy:
         ``Q = Sigma^-1`` and the constant ``R``; ``variance``: the diagonal of ``Sigma``
         (6,), [m^2, m^2/s^2]; ``energy``: ``diag(lambda_R R^-1)`` (3,), [m^2/s^2], the energy
         for which Eq. (11) would give this ``R`` (constant over queries).
+
+        A float64 array of shape (D_in,) takes the per-tick path of the class docstring;
+        anything else (a batch, a list) the checked one.
         """
+        if (
+            type(query) is np.ndarray
+            and query.shape == (self._n_inputs,)
+            and query.dtype == np.float64
+            and self._conditioner is not None
+        ):
+            return self._command(query)
         mean, covariance = self.predict(query)
         Q = _inverse_spd(covariance, self.parameters.reg_covar)
         if Q.ndim == 2:
@@ -207,14 +232,36 @@ class GMRPolicy:
             gains = [lqr_gains(Q_m, self.R) for Q_m in Q]
             K_P = np.stack([g[0] for g in gains])
             K_V = np.stack([g[1] for g in gains])
-        energy = self.parameters.lambda_R * np.diag(np.linalg.inv(self.R))
         return ImpedanceCommand(
             x_des=mean[..., :N_DOF],
             xd_des=mean[..., N_DOF:],
             K_P=K_P,
             K_V=K_V,
             variance=np.diagonal(covariance, axis1=-2, axis2=-1).copy(),
-            energy=np.broadcast_to(energy, mean[..., :N_DOF].shape).copy(),
+            energy=np.broadcast_to(self._energy, mean[..., :N_DOF].shape).copy(),
+        )
+
+    def _command(self, query: np.ndarray) -> ImpedanceCommand:
+        """The per-tick path: one query (D_in,), float64, of the right length."""
+        try:
+            mean, covariance = self._conditioner.one(query)
+        except InputError as exc:  # a NaN, or the far-query overflow: name our field
+            raise InputError(f"query: {str(exc).removeprefix('x_in: ')}") from None
+        # Q = Sigma^-1 with the eigenvalue floor of _inverse_spd; LAPACK's symmetric solver
+        # directly, as numpy.linalg.eigh costs twice as much on a 6x6 matrix.
+        eigenvalues, vectors, info = lapack.dsyevd(covariance)
+        if info != 0:
+            Q = _inverse_spd(covariance, self.parameters.reg_covar)
+        else:
+            Q = (vectors / np.maximum(eigenvalues, self.parameters.reg_covar)) @ vectors.T
+        K_P, K_V = self._lqr.gains(Q)
+        return ImpedanceCommand(
+            x_des=mean[:N_DOF],
+            xd_des=mean[N_DOF:],
+            K_P=K_P,
+            K_V=K_V,
+            variance=covariance.diagonal().copy(),
+            energy=self._energy.copy(),
         )
 
 
