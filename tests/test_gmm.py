@@ -11,10 +11,11 @@ import scipy.linalg
 import scipy.stats
 from scipy.optimize import linear_sum_assignment
 from sklearn.mixture import GaussianMixture as SklearnGaussianMixture
+from threadpoolctl import threadpool_limits
 
 from wam_mic.errors import InputError, NotFittedError, NotSPDError
 from wam_mic.gains.lqr import double_integrator
-from wam_mic.learning.gmm import GaussianMixture, GMMInit
+from wam_mic.learning.gmm import Conditioner, GaussianMixture, GMMInit
 from wam_mic.policy.command import ImpedanceCommand
 from wam_mic.policy.gmr_mic import GMRPolicy
 
@@ -107,6 +108,14 @@ def policy(demos) -> GMRPolicy:
     return GMRPolicy().fit(*demos, n_components=4, seed=0)
 
 
+def assert_close(actual, expected, rtol: float) -> None:
+    """``actual`` equals ``expected`` within ``rtol`` of each entry, and within ``rtol`` of the
+    largest entry for those near zero: round-off in a sum or product of arrays is relative to
+    its largest terms, so an entry that cancels to ~0 keeps an error of that size."""
+    expected = np.asarray(expected)
+    np.testing.assert_allclose(actual, expected, rtol=rtol, atol=rtol * np.abs(expected).max())
+
+
 def riccati_gains(Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     A, B = double_integrator()
     P = scipy.linalg.solve_continuous_are(A, B, Q, R)
@@ -129,6 +138,8 @@ def test_condition_matches_gmr_package(n_components, dim, input_indices):
     samples = reference.sample(30)
     queries = samples[:, input_indices] + 0.5 * rng.normal(size=(30, len(input_indices)))
     mean, covariance = mixture.condition(input_indices, queries)
+    # Absolute 1e-9: means and covariances here are O(1)-O(10), where the two implementations'
+    # round-off is ~1e-14; a wrong formula is off by O(0.1).
     assert mean.shape == (30, dim - len(input_indices))
     assert covariance.shape == (30, dim - len(input_indices), dim - len(input_indices))
     np.testing.assert_allclose(mean, reference.predict(input_indices, queries), rtol=0, atol=1e-9)
@@ -154,9 +165,12 @@ def test_log_density_and_responsibilities_match_scipy():
         axis=1,
     )
     expected = scipy.special.logsumexp(per_component, axis=1)
+    # Log densities are O(10) and may cross zero: relative 1e-12 with the same absolute floor.
     np.testing.assert_allclose(mixture.log_density(X), expected, rtol=1e-12, atol=1e-12)
+    # Responsibilities lie in [0, 1], many near 0: absolute only (scipy's round-off in the
+    # log densities, ~1e-14 on O(10), moves them by less than 1e-12).
     np.testing.assert_allclose(
-        mixture.responsibilities(X), np.exp(per_component - expected[:, None]), atol=1e-12
+        mixture.responsibilities(X), np.exp(per_component - expected[:, None]), rtol=0, atol=1e-12
     )
 
 
@@ -207,39 +221,142 @@ def test_em_recovers_a_well_separated_mixture(init):
     assert np.all(np.abs(covariances - TRUE_COVARIANCES) < 5 * se_covariances)
 
 
-def overlapping_data(seed: int) -> np.ndarray:
+def overlapping_data(seed: int, spread: float = 1.0) -> np.ndarray:
+    """600 samples of four overlapping 2-D Gaussians, their centres ``spread`` times apart."""
     rng = np.random.default_rng(seed)
-    centres = np.array([[0.0, 0.0], [1.5, 0.5], [0.5, 2.0], [2.5, 2.0]])
+    centres = spread * np.array([[0.0, 0.0], [1.5, 0.5], [0.5, 2.0], [2.5, 2.0]])
     return np.concatenate(
         [rng.multivariate_normal(c, [[0.6, 0.2], [0.2, 0.4]], size=150) for c in centres]
     )
 
 
-@pytest.mark.parametrize("init", list(GMMInit))
-def test_em_matches_sklearn_from_the_same_start(init):
-    """Same start, same reg_covar, tol and stopping rule: scikit-learn's EM takes the same
-    steps, so both stop at the same iteration with the same parameters up to round-off."""
-    X = overlapping_data(5)
-    kwargs = {"init": init, "reg_covar": 1e-4, "seed": 9}
-    start = GaussianMixture.initial(X, 4, **kwargs)
-    fit = GaussianMixture.fit(X, 4, tol=1e-6, max_iter=1000, **kwargs)
-    assert fit.converged
-    assert fit.n_iter > 10  # overlapping components: the comparison covers many EM steps
+def em_step(X, weights, means, covariances, reg_covar):
+    """One EM iteration written out: responsibilities by scipy's densities, then the M-step
+    with ``reg_covar`` on every covariance's diagonal."""
+    log_prob = np.stack(
+        [
+            np.log(w) + scipy.stats.multivariate_normal(mu, sigma).logpdf(X)
+            for w, mu, sigma in zip(weights, means, covariances, strict=True)
+        ],
+        axis=1,
+    )
+    resp = np.exp(log_prob - scipy.special.logsumexp(log_prob, axis=1, keepdims=True))
+    n_k = resp.sum(axis=0)
+    new_means = (resp.T @ X) / n_k[:, None]
+    new_covariances = np.stack(
+        [
+            (resp[:, k] * (X - new_means[k]).T) @ (X - new_means[k]) / n_k[k]
+            + reg_covar * np.eye(X.shape[1])
+            for k in range(len(weights))
+        ]
+    )
+    return n_k / len(X), new_means, new_covariances
+
+
+def last_em_step(X, fit, **kwargs) -> float:
+    """Max-norm change of the parameters in ``fit``'s last EM iteration (refitted to n - 1)."""
+    before = GaussianMixture.fit(X, fit.n_components, max_iter=fit.n_iter - 1, **kwargs)
+    return max(
+        np.abs(getattr(fit, name) - getattr(before, name)).max()
+        for name in ("weights", "means", "covariances")
+    )
+
+
+def test_time_based_start_is_one_m_step_of_the_time_partition():
+    """Two sequences of 7 and 10 samples, 3 components: sample i of a sequence of length T
+    seeds component floor(3 i / T); each component starts at its samples' mean and (biased)
+    covariance plus reg_covar I, weighted by its share of the samples."""
+    X = np.random.default_rng(8).normal(size=(17, 2))
+    lengths = [7, 10]
+    labels = np.concatenate([(3 * np.arange(n)) // n for n in lengths])
+    start = GaussianMixture.initial(X, 3, init=GMMInit.TIME_BASED, lengths=lengths, reg_covar=1e-3)
+    for k in range(3):
+        members = X[labels == k]
+        # Sums of <= 10 O(1) numbers in two orders: round-off ~1e-16, checked to 1e-12.
+        assert start.weights[k] == pytest.approx(len(members) / len(X), rel=1e-12)
+        np.testing.assert_allclose(start.means[k], members.mean(axis=0), rtol=0, atol=1e-12)
+        expected = np.cov(members.T, bias=True) + 1e-3 * np.eye(2)
+        np.testing.assert_allclose(start.covariances[k], expected, rtol=0, atol=1e-12)
+
+
+def sklearn_em(start: GaussianMixture, X, **kwargs):
+    """scikit-learn's own EM from ``start``, set up independently of our fit (precisions by
+    numpy's inverse, not from our Cholesky factors), on one thread as our fit runs."""
     reference = SklearnGaussianMixture(
-        n_components=4,
+        n_components=start.n_components,
         covariance_type="full",
-        reg_covar=1e-4,
-        tol=1e-6,
-        max_iter=1000,
         weights_init=start.weights,
         means_init=start.means,
         precisions_init=np.linalg.inv(start.covariances),
-    ).fit(X)
+        **kwargs,
+    )
+    with threadpool_limits(limits=1):
+        return reference.fit(X)
+
+
+@pytest.mark.parametrize("init", list(GMMInit))
+def test_em_matches_sklearn_from_the_same_start(init):
+    """Same start, reg_covar, tol and stopping rule as scikit-learn's EM run directly.
+
+    After a fixed number of iterations (tol too small to stop earlier) both must agree to
+    1e-10: their round-off is ~1e-15 on these O(1) parameters, which EM's first steps do not
+    amplify by 1e5, while a wrong start, reg_covar or step shows at 1e-4 or more.
+
+    Run to convergence, not the iteration count: the two runs' round-off differs (and
+    differs between CPUs), so the iteration at which the change of the mean log-likelihood
+    first falls below ``tol`` can move by one. The parameters then differ by up to about one
+    EM step (measured; twice it, as EM's steps shrink only asymptotically), and the mean
+    log-likelihood by less than ``tol``."""
+    X = overlapping_data(5)
+    kwargs = {"init": init, "reg_covar": 1e-4, "seed": 9}
+    start = GaussianMixture.initial(X, 4, **kwargs)
+    for max_iter in (1, 5, 20):
+        fit = GaussianMixture.fit(X, 4, tol=1e-12, max_iter=max_iter, **kwargs)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # sklearn's ConvergenceWarning: on purpose here
+            reference = sklearn_em(start, X, reg_covar=1e-4, tol=1e-12, max_iter=max_iter)
+        assert fit.n_iter == reference.n_iter_ == max_iter
+        for ours, theirs in (
+            (fit.weights, reference.weights_),
+            (fit.means, reference.means_),
+            (fit.covariances, reference.covariances_),
+        ):
+            np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-10)
+        assert fit.log_likelihood == pytest.approx(reference.score(X), rel=0, abs=1e-10)
+
+    fit = GaussianMixture.fit(X, 4, tol=1e-6, max_iter=1000, **kwargs)
+    assert fit.converged
+    assert fit.n_iter > 10  # overlapping components: the comparison covers many EM steps
+    reference = sklearn_em(start, X, reg_covar=1e-4, tol=1e-6, max_iter=1000)
     assert reference.converged_
-    assert fit.n_iter == reference.n_iter_
-    assert abs(fit.log_likelihood - reference.score(X)) <= 1e-6 * abs(reference.score(X))
-    np.testing.assert_allclose(fit.means, reference.means_, atol=1e-6)
-    np.testing.assert_allclose(fit.covariances, reference.covariances_, atol=1e-6)
+    assert abs(fit.n_iter - reference.n_iter_) <= 1
+    assert abs(fit.log_likelihood - reference.score(X)) < 1e-6
+    step = 2.0 * last_em_step(X, fit, tol=1e-6, **kwargs)
+    np.testing.assert_allclose(fit.weights, reference.weights_, rtol=0, atol=step)
+    np.testing.assert_allclose(fit.means, reference.means_, rtol=0, atol=step)
+    np.testing.assert_allclose(fit.covariances, reference.covariances_, rtol=0, atol=step)
+
+
+def test_fitted_mixture_is_a_fixed_point_of_em_with_reg_covar():
+    """One more EM iteration, written out in this test with reg_covar added to the diagonal
+    (the regularisation the fit documents), moves the fitted parameters by no more than EM's
+    last step did (twice it, as the steps shrink only asymptotically; plus 1e-12 for the
+    round-off of scipy's densities on O(1) parameters)."""
+    X = overlapping_data(7, spread=2.0)  # about 1 sample in 8 shared between components
+    kwargs = {"init": GMMInit.KMEANS_PLUSPLUS, "reg_covar": 1e-2, "seed": 4}
+    fit = GaussianMixture.fit(X, 4, tol=1e-9, max_iter=5000, **kwargs)
+    assert fit.converged
+    assert np.mean(fit.responsibilities(X).max(axis=1) < 0.99) > 0.05
+    step = last_em_step(X, fit, tol=1e-9, **kwargs)
+    weights, means, covariances = em_step(X, fit.weights, fit.means, fit.covariances, 1e-2)
+    bound = 2.0 * step + 1e-12
+    np.testing.assert_allclose(weights, fit.weights, rtol=0, atol=bound)
+    np.testing.assert_allclose(means, fit.means, rtol=0, atol=bound)
+    np.testing.assert_allclose(covariances, fit.covariances, rtol=0, atol=bound)
+    # Without reg_covar the step is off by reg_covar on the diagonal, far beyond that bound.
+    assert step < 1e-4
+    _, _, unregularised = em_step(X, fit.weights, fit.means, fit.covariances, 0.0)
+    assert np.abs(unregularised - fit.covariances).max() > 0.5e-2
 
 
 def test_em_log_likelihood_is_that_of_the_returned_parameters_and_never_decreases():
@@ -248,9 +365,11 @@ def test_em_log_likelihood_is_that_of_the_returned_parameters_and_never_decrease
         GaussianMixture.fit(X, 4, max_iter=n, tol=1e-12, seed=1).log_likelihood
         for n in range(1, 16)
     ]
-    assert np.all(np.diff(history) >= -1e-12)  # EM's monotonicity
+    assert np.all(np.diff(history) >= -1e-12)  # EM's monotonicity, up to round-off on O(1)
     fit = GaussianMixture.fit(X, 4, max_iter=15, tol=1e-12, seed=1)
-    assert fit.log_likelihood == pytest.approx(np.mean(fit.log_density(X)), rel=1e-14)
+    # The same sum of log densities, summed in another order: round-off only.
+    expected = np.mean(fit.log_density(X))
+    assert fit.log_likelihood == pytest.approx(expected, rel=1e-13, abs=1e-13)
     assert not fit.converged and fit.n_iter == 15
 
 
@@ -266,9 +385,11 @@ def test_far_query_tends_to_the_component_of_largest_log_density(distance):
     queries = mixture.means[:, input_indices].mean(axis=0) + distance * np.stack(
         [direction, -direction, np.array([1.0, 0.0, 0.0]), np.array([0.0, -1.0, 1.0])]
     ) / np.linalg.norm(direction)
+    conditioner = mixture.conditioner(input_indices)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         mean, covariance = mixture.condition(input_indices, queries)
+        per_tick = [conditioner.one(query) for query in queries]  # 1e100: beyond fast_limit
     assert np.all(np.isfinite(mean)) and np.all(np.isfinite(covariance))
     for m, query in enumerate(queries):
         np.linalg.cholesky(covariance[m])  # SPD
@@ -288,8 +409,10 @@ def test_far_query_tends_to_the_component_of_largest_log_density(distance):
                 )
             )
         expected_mean, expected_covariance = component_conditional(mixture, k, input_indices, query)
-        np.testing.assert_allclose(mean[m], expected_mean, rtol=1e-9, atol=1e-9)
-        np.testing.assert_allclose(covariance[m], expected_covariance, rtol=1e-9, atol=1e-12)
+        # The mean is ~distance: its round-off is relative to that, not to each entry.
+        for got_mean, got_covariance in ((mean[m], covariance[m]), per_tick[m]):
+            assert_close(got_mean, expected_mean, rtol=1e-9)
+            assert_close(got_covariance, expected_covariance, rtol=1e-9)
 
 
 @pytest.mark.parametrize("distance", [1e3, 1e6])
@@ -300,12 +423,15 @@ def test_far_query_matches_gmr_package(distance):
     rng = np.random.default_rng(4)
     mixture = random_mixture(rng, 3, 5)
     query = np.array([distance, -0.5 * distance])
-    mean, covariance = mixture.condition([1, 3], query)
     expected = as_gmr(mixture).condition([1, 3], query)
     k = int(np.argmax(expected.priors))
     assert expected.priors[k] == 1.0  # far away, gmr's responsibilities are one-hot too
-    np.testing.assert_allclose(mean, expected.priors @ expected.means, rtol=1e-9)
-    np.testing.assert_allclose(covariance, expected.covariances[k], rtol=1e-9, atol=1e-12)
+    for mean, covariance in (
+        mixture.condition([1, 3], query),
+        mixture.conditioner([1, 3]).one(query),
+    ):
+        assert_close(mean, expected.priors @ expected.means, rtol=1e-9)
+        assert_close(covariance, expected.covariances[k], rtol=1e-9)
 
 
 @pytest.mark.parametrize("distance", [1e3, 1e6])
@@ -315,13 +441,16 @@ def test_policy_far_from_the_data_gives_finite_stabilising_gains(policy, demos, 
     A, B = double_integrator()
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        command = policy(queries)
-    for field in ("x_des", "xd_des", "K_P", "K_V", "variance", "energy"):
-        assert np.all(np.isfinite(getattr(command, field))), field
-    assert np.all(command.variance > 0.0)
-    for m in range(len(command)):
-        K = np.hstack([command.K_P[m], command.K_V[m]])
-        assert np.all(np.linalg.eigvals(A - B @ K).real < 0.0)
+        batch = policy(queries)
+        singles = [policy(query) for query in queries]  # the per-tick path
+    for command in (batch, *singles):
+        for field in ("x_des", "xd_des", "K_P", "K_V", "variance", "energy"):
+            assert np.all(np.isfinite(getattr(command, field))), field
+        assert np.all(command.variance > 0.0)
+    for m in range(len(batch)):
+        for command in (batch[m], singles[m]):
+            K = np.hstack([command.K_P, command.K_V])
+            assert np.all(np.linalg.eigvals(A - B @ K).real < 0.0)
 
 
 # ------------------------------------------------------------------------- policy
@@ -338,11 +467,47 @@ def test_policy_returns_impedance_commands_of_the_right_shapes(policy, demos):
     assert len(batch) == 4
     assert batch.K_P.shape == (4, 3, 3) and batch.variance.shape == (4, 6)
     assert batch.energy.shape == (4, 3)
-    for m, hand in enumerate(hands):
-        one = policy(hand)
-        for field in ("x_des", "xd_des", "K_P", "K_V", "variance", "energy"):
-            # The Riccati solve amplifies last-bit differences of the batched BLAS calls.
-            np.testing.assert_allclose(getattr(batch[m], field), getattr(one, field), rtol=1e-9)
+
+
+def per_tick_queries(demos) -> np.ndarray:
+    """Every 7th demonstrated hand position, and some at 0.1 m, 0.5 m, 1 km and 1e120 m from
+    them (the last beyond the per-tick GMR's ``fast_limit``, so handed to the scaled path)."""
+    hands = np.concatenate(demos[0])[::7]
+    away = hands[::10] + np.array([[0.1, 0.0, 0.0], [0.0, -0.5, 0.0], [1e3, 1e3, 0.0]])[:, None]
+    return np.vstack([hands, *away, [[1e120, -1e120, 1e120]]])
+
+
+def test_per_tick_path_equals_the_checked_path(policy, demos):
+    """One query (D_in,) takes the per-tick path (Conditioner.one, LAPACK's eigensolver,
+    LQRSolver.gains); the same query as a batch of one takes the checked path
+    (GaussianMixture.condition, numpy's eigh, lqr_gains). Measured apart by ~1e-13 (GMR) and
+    ~1e-11 (gains, the Riccati equation's conditioning times that): 1e-9 and 1e-8 leave
+    room for another CPU, while a wrong formula or a stale R is off by far more."""
+    queries = per_tick_queries(demos)
+    assert queries.shape[0] > 100
+    for query in queries:
+        one, checked = policy(query), policy(query[None])[0]
+        for field in ("x_des", "xd_des", "variance", "energy"):
+            assert_close(getattr(one, field), getattr(checked, field), rtol=1e-9)
+        for field in ("K_P", "K_V"):
+            assert_close(getattr(one, field), getattr(checked, field), rtol=1e-8)
+
+
+def test_per_tick_gmr_matches_gmr_package(policy, demos):
+    """The per-tick GMR against the gmr package at demonstrated hand positions and 0.1 m
+    from them (gmr's literal covariance formula is exact enough there: |mu|^2 eps ~ 1e-16)."""
+    reference = as_gmr(policy.gmm)
+    conditioner = policy.gmm.conditioner(policy.input_indices)
+    assert isinstance(conditioner, Conditioner)
+    hands = np.concatenate(demos[0])[::23]
+    for query in np.vstack([hands, hands + np.array([0.1, 0.0, 0.0])]):
+        expected = reference.condition(policy.input_indices, query).to_mvn()
+        mean, covariance = conditioner.one(query)
+        assert_close(mean, expected.mean, rtol=1e-9)
+        assert_close(covariance, expected.covariance, rtol=1e-9)
+        command = policy(query)
+        assert_close(np.concatenate([command.x_des, command.xd_des]), expected.mean, rtol=1e-9)
+        assert_close(command.variance, np.diag(expected.covariance), rtol=1e-9)
 
 
 def test_policy_tracks_the_demonstrations(policy, demos):
@@ -364,7 +529,8 @@ def test_policy_gains_are_the_riccati_gains_of_the_inverse_covariance(policy, de
         K_P, K_V = riccati_gains(0.5 * (Q + Q.T), policy.R)
         np.testing.assert_allclose(command.K_P, K_P, rtol=1e-8, atol=1e-8 * np.abs(K_P).max())
         np.testing.assert_allclose(command.K_V, K_V, rtol=1e-8, atol=1e-8 * np.abs(K_V).max())
-        np.testing.assert_allclose(command.variance, np.diag(sigma), rtol=1e-12)
+        # Variances from reg_covar (1e-6) to ~1e-2, by the per-tick and the checked GMR.
+        assert_close(command.variance, np.diag(sigma), rtol=1e-9)
         Q_policy, R_policy = policy.penalties(hand)
         np.testing.assert_allclose(Q_policy, Q, rtol=1e-8, atol=1e-8 * np.abs(Q).max())
         assert np.array_equal(R_policy, policy.R)
@@ -373,7 +539,8 @@ def test_policy_gains_are_the_riccati_gains_of_the_inverse_covariance(policy, de
 def test_default_R_is_the_mean_effort_rule(policy, demos):
     velocities = np.concatenate(demos[2])
     mean_energy = np.mean(velocities**2, axis=0) + 1e-4
-    np.testing.assert_allclose(policy.R, np.diag(0.1 / mean_energy), rtol=1e-12)
+    # The off-diagonal zeros are exact on both sides; the diagonal is >= 0.1 / max energy.
+    np.testing.assert_allclose(policy.R, np.diag(0.1 / mean_energy), rtol=1e-12, atol=0)
     np.testing.assert_allclose(policy(demos[0][0][0]).energy, mean_energy, rtol=1e-12)
 
 
@@ -408,7 +575,8 @@ def test_stiffness_stays_high_away_from_the_data(policy, demos, sample):
     k = int(np.argmax(input_log_densities(policy.gmm, inputs, points[3])))
     _, expected = component_conditional(policy.gmm, k, inputs, points[3])
     _, sigma = policy.predict(points[3])
-    np.testing.assert_allclose(sigma, expected, rtol=1e-6, atol=1e-12)
+    # 1e-6: the other components' responsibility at 0.5 m, not round-off.
+    assert_close(sigma, expected, rtol=1e-6)
 
 
 # ---------------------------------------------------------------------- bad input
@@ -447,6 +615,8 @@ def test_bad_query_is_rejected_naming_the_field(policy):
         policy.gmm.condition([0, 1, 2], np.zeros((0, 3)))
     with pytest.raises(NotFittedError):
         GMRPolicy()(np.zeros(3))
+    with pytest.raises(InputError, match=r"^x_in: contains 1 NaN"):
+        policy.gmm.conditioner([0, 1, 2]).one(np.array([0.9, np.nan, 0.0]))
 
 
 def test_overflowing_query_is_an_error_not_a_nan():
@@ -455,6 +625,8 @@ def test_overflowing_query_is_an_error_not_a_nan():
     )
     with np.errstate(all="ignore"), pytest.raises(InputError, match=r"^x_in: query 0 .* overflows"):
         mixture.condition([0], np.array([1.7e308]))
+    with np.errstate(all="ignore"), pytest.raises(InputError, match=r"^x_in: query 0 .* overflows"):
+        mixture.conditioner([0]).one(np.array([1.7e308]))
 
 
 @pytest.mark.parametrize(
