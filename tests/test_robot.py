@@ -9,7 +9,14 @@ from wam_dh import dh_frames
 
 from wam_mic import assets as assets_module
 from wam_mic.errors import InputError
-from wam_mic.robot import RobotState, WamModel, read_mjcf_limits, task_inertia, wam_xml_path
+from wam_mic.robot import (
+    RobotState,
+    WamModel,
+    operational_space,
+    read_mjcf_limits,
+    task_inertia,
+    wam_xml_path,
+)
 
 N_CONFIGS = 100
 TOL = 1e-8
@@ -188,6 +195,35 @@ class TestAgainstTheory:
         # At q = 0 the axes of joints 1 and 3, and of joints 5 and 7, coincide.
         with pytest.raises(InputError, match="rank-deficient"):
             wam.operational_space_inertia_6d(np.zeros(7))
+
+    def test_damped_operational_space_equals_the_textbook_formulas(self, wam, configs):
+        """The Cholesky route against inv(J solve(M, J^T) + damping I) and solve(M, J^T)."""
+        for damping in (0.0, 1e-6, 1e-2):
+            for q in configs[:20]:
+                J, M = wam.jacobian(q), wam.mass_matrix(q)
+                M_inv_JT = np.linalg.solve(M, J.T)
+                expected = np.linalg.inv(J @ M_inv_JT + damping * np.eye(6))
+                ours = operational_space(J, M, damping)
+                scale = np.linalg.norm(expected)
+                assert np.linalg.norm(ours.Lambda - expected) <= 1e-9 * scale
+                np.testing.assert_allclose(ours.M_inv_JT, M_inv_JT, rtol=0, atol=1e-12)
+                np.testing.assert_array_equal(task_inertia(J, M, damping), ours.Lambda)
+
+    def test_damping_bounds_lambda_at_a_singularity(self, wam):
+        J, M = wam.jacobian(np.zeros(7)), wam.mass_matrix(np.zeros(7))
+        damping = 1e-6
+        Lambda = operational_space(J, M, damping).Lambda
+        eigenvalues = np.linalg.eigvalsh(0.5 * (Lambda + Lambda.T))
+        assert np.all(np.isfinite(Lambda)) and eigenvalues[0] > 0.0
+        assert eigenvalues[-1] <= 1.0 / damping * (1.0 + 1e-9)
+        # The damped Lambda is the inverse of J M^-1 J^T + damping I there too.
+        G = J @ np.linalg.solve(M, J.T) + damping * np.eye(6)
+        np.testing.assert_allclose(G @ Lambda, np.eye(6), atol=1e-6)
+
+    def test_a_mass_matrix_that_is_not_positive_definite_raises(self, wam):
+        J = wam.jacobian(wam.q_home)
+        with pytest.raises(InputError, match="M: not positive definite"):
+            operational_space(J, -np.eye(7), 1e-6)
 
 
 class TestState:

@@ -4,8 +4,10 @@ from wam_mic.assets import ASSETS_ENV, wam_xml_path
 from wam_mic.robot.wam import (
     N_JOINTS,
     MjcfLimits,
+    OperationalSpace,
     RobotState,
     WamModel,
+    operational_space,
     read_mjcf_limits,
     task_inertia,
 )
@@ -14,8 +16,10 @@ __all__ = [
     "ASSETS_ENV",
     "N_JOINTS",
     "MjcfLimits",
+    "OperationalSpace",
     "RobotState",
     "WamModel",
+    "operational_space",
     "read_mjcf_limits",
     "task_inertia",
     "wam_xml_path",

@@ -14,12 +14,16 @@ expressed in its axes (which are the base axes). The end effector is the tool fl
 
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg import blas, lapack
 
 from wam_mic._validate import finite_array
 from wam_mic.assets import wam_xml_path
@@ -31,8 +35,8 @@ N_JOINTS = 7
 EE_SITE = "ee_site"
 SHOULDER_SITE = "shoulder_site"
 HOME_KEY = "home"
-_LOWER = np.tril_indices(N_JOINTS, -1)
-_SINGULAR_RTOL = 1e-12  # eigenvalue ratio of J M^-1 J^T below which Lambda is not computed
+_SINGULAR_RTOL = 1e-12  # squared Cholesky pivot of J M^-1 J^T, relative to its largest diagonal
+# entry, below which the undamped Lambda is refused: J has lost rank to working precision
 
 
 @dataclass(frozen=True)
@@ -108,28 +112,88 @@ class RobotState:
     [m/s^2] then angular [rad/s^2], shoulder axes."""
 
 
-def task_inertia(J: np.ndarray, M: np.ndarray) -> np.ndarray:
-    """Operational-space inertia ``Lambda = (J M^-1 J^T)^-1`` for a task Jacobian ``J``.
+class OperationalSpace(NamedTuple):
+    """A task's operational-space inertia and the mapping that makes its null space dynamically
+    consistent, from :func:`operational_space`."""
+
+    Lambda: np.ndarray
+    """``(J M^-1 J^T + damping I)^-1``, shape (k, k), symmetric positive definite; [kg] for a
+    translational task, [kg, kg m, kg m^2] blocks for the 6-D flange task."""
+    M_inv_JT: np.ndarray
+    """``M^-1 J^T``, shape (7, k): the dynamically consistent inverse of ``J`` is
+    ``Jbar = M_inv_JT @ Lambda``, and ``N^T = I - J^T Lambda M_inv_JT^T``."""
+
+
+def operational_space(J: np.ndarray, M: np.ndarray, damping: float = 0.0) -> OperationalSpace:
+    """Operational-space inertia ``Lambda = (J M^-1 J^T + damping I)^-1`` and ``M^-1 J^T``.
+
+    The one computation of ``Lambda`` in wam_mic: the controller calls it every tick with its
+    ``singular_damping``, :meth:`WamModel.operational_space_inertia` with no damping.
+
+    Two Cholesky factorisations, no explicit inverse of ``M``: ``M = L L^T``, ``A = L^-1 J^T``
+    (so ``J M^-1 J^T = A^T A``), ``A^T A + damping I = U^T U``, ``Lambda = U^-1 U^-T`` and
+    ``M^-1 J^T = L^-T A``. Both matrices are symmetric positive definite, so Cholesky is the
+    cheapest stable factorisation (no pivoting), and its failure is the test of definiteness.
+    Called through LAPACK/BLAS directly: about 5 us, a third of ``solve`` plus ``inv``.
+
+    Why damped: at a singularity ``J`` loses rank, ``A^T A`` becomes singular and ``Lambda``
+    unbounded, so the torques it scales would be too. Adding ``damping`` to the diagonal (damped
+    least squares) keeps the matrix positive definite, so the factorisation cannot fail and
+    ``Lambda``'s eigenvalues stay below ``1 / damping``; away from a singularity it changes
+    ``Lambda`` by a relative ``damping`` times ``Lambda``'s largest eigenvalue (about 5e-6 for
+    the controller's 1e-6 1/kg and the WAM's 5 kg). Without damping, for analysis, a lost rank
+    raises instead of returning huge, meaningless numbers.
 
     Args:
         J: task Jacobian, shape (k, 7), e.g. the translational rows ``J[:3]`` [m/rad].
-        M: joint-space mass matrix, shape (7, 7), symmetric positive definite, [kg m^2].
-
-    Returns:
-        ``Lambda``, shape (k, k), symmetric positive definite; [kg] for a translational task.
+        M: joint-space mass matrix, shape (7, 7), symmetric positive definite, [kg m^2]; only
+            its lower triangle is read.
+        damping: added to the diagonal of ``J M^-1 J^T``, >= 0, [1/kg] for a translational task.
 
     Raises:
-        InputError: ``J M^-1 J^T`` is singular to working precision (``J`` has lost rank).
+        InputError: ``M`` (or, with ``damping``, ``J M^-1 J^T + damping I``) is not positive
+            definite, or, without ``damping``, ``J M^-1 J^T`` is singular to working precision
+            (``J`` has lost rank).
     """
-    inverse_inertia = J @ np.linalg.solve(M, J.T)
-    # The eigendecomposition both inverts the symmetric matrix and exposes a lost rank,
-    # which np.linalg.inv would return as huge, meaningless numbers.
-    eigenvalues, eigenvectors = np.linalg.eigh(0.5 * (inverse_inertia + inverse_inertia.T))
-    if eigenvalues[0] <= _SINGULAR_RTOL * eigenvalues[-1]:
+    L, info = lapack.dpotrf(M, lower=1)
+    if info != 0:
+        raise InputError(f"M: not positive definite (Cholesky failed at pivot {info})")
+    A = blas.dtrsm(1.0, L, J.T, lower=1)
+    if damping > 0.0:
+        inverse_inertia = blas.dsyrk(1.0, A, trans=1, beta=1.0, c=_damped_identity(len(J), damping))
+    else:
+        inverse_inertia = blas.dsyrk(1.0, A, trans=1)
+    U, info = lapack.dpotrf(inverse_inertia)  # upper triangle, as dsyrk wrote it
+    if info != 0 or (damping <= 0.0 and _lost_rank(U, inverse_inertia)):
         raise InputError(
-            f"task Jacobian is rank-deficient: J M^-1 J^T has eigenvalues {eigenvalues}"
+            "task Jacobian is rank-deficient: J M^-1 J^T is singular to working precision "
+            f"(Cholesky pivots {np.diagonal(U)})"
         )
-    return (eigenvectors / eigenvalues) @ eigenvectors.T
+    U_inv, _ = lapack.dtrtri(U)
+    return OperationalSpace(
+        Lambda=U_inv @ U_inv.T, M_inv_JT=blas.dtrsm(1.0, L, A, lower=1, trans_a=1)
+    )
+
+
+def task_inertia(J: np.ndarray, M: np.ndarray, damping: float = 0.0) -> np.ndarray:
+    """Operational-space inertia ``Lambda = (J M^-1 J^T + damping I)^-1``, shape (k, k): the
+    ``Lambda`` of :func:`operational_space` (see there, also for what raises)."""
+    return operational_space(J, M, damping).Lambda
+
+
+def _lost_rank(U: np.ndarray, inverse_inertia: np.ndarray) -> bool:
+    # A pivot U_kk^2 of the Cholesky factor bounds the smallest eigenvalue from above, so a
+    # pivot that small means a singular matrix; the converse holds up to a factor that is
+    # exponential in k only in contrived cases (unpivoted Cholesky as a rank test).
+    scale = float(np.max(np.diagonal(inverse_inertia)))
+    return float(np.min(np.diagonal(U))) ** 2 <= _SINGULAR_RTOL * scale
+
+
+@lru_cache(maxsize=8)
+def _damped_identity(size: int, damping: float) -> np.ndarray:
+    eye = damping * np.eye(size)
+    eye.setflags(write=False)  # shared between calls; dsyrk copies it
+    return eye
 
 
 class WamModel:
@@ -185,30 +249,36 @@ class WamModel:
     def state(self, q, qd) -> RobotState:
         """Everything a torque controller needs at ``(q, qd)``, from one pass of each algorithm.
 
-        Runs forward kinematics, the joint Jacobians, CRBA and RNEA once each: about 0.1 ms a
-        call on a small machine, most of it Python overhead around Pinocchio.
+        Forward kinematics (positions, velocities, accelerations at ``qdd = 0``) and the joint
+        Jacobians once, then CRBA, RNEA and the gravity torques: each Pinocchio call takes
+        under 1 us for the 7 joints, so separate calls cost no more than ``computeAllTerms``
+        (which adds centroidal terms and computes ``g`` another way), and they give the same
+        numbers as the single-quantity methods below, to the last bit. The rest of the call is
+        Python around them: the arrays Pinocchio returns are fresh copies, so they are made
+        read-only here rather than copied again.
         """
         q = self._joint_vector(q, "q")
         qd = self._joint_vector(qd, "qd")
-        model, data = self._model, self._data
+        model, data, ee = self._model, self._data, self._ee
         pin.forwardKinematics(model, data, q, qd, self._zero)
         pin.computeJointJacobians(model, data)
-        placement = pin.updateFramePlacement(model, data, self._ee)
-        J = pin.getFrameJacobian(model, data, self._ee, pin.LOCAL_WORLD_ALIGNED)
-        M = self._symmetric(pin.crba(model, data, q))
+        placement = pin.updateFramePlacement(model, data, ee)
+        J = pin.getFrameJacobian(model, data, ee, pin.LOCAL_WORLD_ALIGNED)
+        M = pin.crba(model, data, q)
         h = pin.rnea(model, data, q, qd, self._zero)
         # rnea overwrote the kinematics' accelerations with those at qdd = 0 too.
-        Jdot_qd = pin.getFrameClassicalAcceleration(model, data, self._ee, pin.LOCAL_WORLD_ALIGNED)
+        Jdot_qd = pin.getFrameClassicalAcceleration(model, data, ee, pin.LOCAL_WORLD_ALIGNED)
         g = pin.computeGeneralizedGravity(model, data, q)
         return RobotState(
-            x=_frozen(placement.translation - self.shoulder_offset),
-            xd=_frozen(J[:3] @ qd),
-            R=_frozen(placement.rotation),
-            J=_frozen(J),
-            M=_frozen(M),
-            g=_frozen(g),
-            h=_frozen(h),
-            Jdot_qd=_frozen(Jdot_qd.vector),
+            x=_read_only(placement.translation - self.shoulder_offset),
+            xd=_read_only(J[:3] @ qd),
+            # rotation and vector view the temporary placement and motion: copied.
+            R=_read_only(placement.rotation.copy()),
+            J=_read_only(J),
+            M=_read_only(M),
+            g=_read_only(g),
+            h=_read_only(h),
+            Jdot_qd=_read_only(Jdot_qd.vector.copy()),
         )
 
     def ee_position(self, q) -> np.ndarray:
@@ -247,7 +317,8 @@ class WamModel:
     def mass_matrix(self, q) -> np.ndarray:
         """Joint-space mass matrix ``M(q)`` including armature, shape (7, 7), [kg m^2]."""
         q = self._joint_vector(q, "q")
-        return self._symmetric(pin.crba(self._model, self._data, q))
+        # Pinocchio's Python crba mirrors the upper triangle that CRBA fills into the lower one.
+        return pin.crba(self._model, self._data, q)
 
     def nonlinear_effects(self, q, qd) -> np.ndarray:
         """``C(q, qd) qd + g(q)``, shape (7,), [N m] (MuJoCo's ``qfrc_bias``)."""
@@ -331,12 +402,14 @@ class WamModel:
     @staticmethod
     def _joint_vector(value, field: str) -> np.ndarray:
         # The 1 kHz loop passes well-formed float vectors: check those with one cheap test and
-        # leave the message-building checks to the rare bad input.
+        # leave the message-building checks to the rare bad input. A NaN or inf anywhere makes
+        # value @ value non-finite; a finite vector large enough to overflow it (|q| > 1e154)
+        # only takes the slow path, which accepts it.
         if (
             isinstance(value, np.ndarray)
             and value.shape == (N_JOINTS,)
             and value.dtype == np.float64
-            and np.isfinite(value).all()
+            and math.isfinite(value @ value)
         ):
             return value
         array = finite_array(value, field, ndim=1)
@@ -344,16 +417,13 @@ class WamModel:
             raise InputError(f"{field}: expected shape ({N_JOINTS},), got {array.shape}")
         return array
 
-    @staticmethod
-    def _symmetric(M: np.ndarray) -> np.ndarray:
-        # CRBA is only guaranteed to fill the upper triangle; mirror it into the lower one.
-        out = M.copy()
-        out[_LOWER] = out.T[_LOWER]
-        return out
-
 
 def _frozen(array: np.ndarray) -> np.ndarray:
     """A read-only copy of ``array``: values in a frozen dataclass should not change."""
-    out = np.array(array, dtype=float)
-    out.setflags(write=False)
-    return out
+    return _read_only(np.array(array, dtype=float))
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    """``array`` itself, made read-only: for fresh arrays that nothing else holds."""
+    array.setflags(write=False)
+    return array
