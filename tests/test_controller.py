@@ -1,5 +1,7 @@
 """The impedance controller against MuJoCo's forward dynamics and the paper's unit mass."""
 
+import dataclasses
+
 import mujoco
 import numpy as np
 import pytest
@@ -180,3 +182,56 @@ def test_never_nan_never_beyond_limits(wam, x_des, gains, mode, q_noise):
     assert np.all(np.abs(out.tau) <= wam.tau_max)
     if not np.all(np.isfinite(x_des + gains)):
         assert out.fallback
+
+
+def _textbook_torques(controller, q, qd, state, command):
+    """The control law as the module docstring writes it: explicit inverses, N^T formed."""
+    c = controller.config
+    J, M = state.J, state.M
+    u = command.force(state.x, state.xd)
+    M_inv_JT = np.linalg.solve(M, J.T)
+    Lambda = np.linalg.inv(J @ M_inv_JT + c.singular_damping * np.eye(6))
+    alpha = c.K_rot * rotation_error(controller.R_ref, state.R) - c.D_rot * (J[3:] @ qd)
+    if c.mode is ControlMode.UNIT_MASS:
+        wrench = Lambda @ (np.r_[u, alpha] - state.Jdot_qd)
+        bias = state.h + controller.joint_damping * qd
+    else:
+        wrench, bias = np.r_[u, alpha], state.g
+    wrench[:3] += c.payload_force
+    tau_0 = c.K_null * (controller.q_posture - q) - c.D_null * qd
+    tau_0 += c.K_limit * np.maximum(0.0, controller.q_min + c.limit_margin - q)
+    tau_0 -= c.K_limit * np.maximum(0.0, q - (controller.q_max - c.limit_margin))
+    N_T = np.eye(7) - J.T @ Lambda @ M_inv_JT.T
+    return np.clip(J.T @ wrench + bias + N_T @ tau_0, -controller.tau_max, controller.tau_max)
+
+
+@pytest.mark.parametrize("mode", list(ControlMode))
+def test_fast_torques_equal_the_textbook_formula(wam, mode):
+    """Cholesky-based Lambda and the applied (not formed) null-space projector give the
+    textbook law's torques to rounding, inside the free range and in the limit margins."""
+    rng = np.random.default_rng(11)
+    controller = _controller(wam, mode, payload_force=(0.5, -0.3, 1.5))
+    for spread in (0.15, 0.15, 0.6, 0.6, 2.0, 2.0):
+        q = np.clip(wam.q_home + rng.normal(0.0, spread, 7), wam.q_min, wam.q_max)
+        qd = rng.normal(0.0, 0.5, 7)
+        state = wam.state(q, qd)
+        command = _command(state.x + rng.normal(0.0, 0.02, 3), k_P=80.0, k_V=12.0)
+        out = controller.torques(q, qd, state, command)
+        expected = _textbook_torques(controller, q, qd, state, command)
+        assert not out.fallback
+        np.testing.assert_allclose(out.tau, expected, rtol=0, atol=1e-9 * np.abs(expected).max())
+        assert out.saturated == bool(np.any(np.abs(expected) == wam.tau_max))
+
+
+@pytest.mark.parametrize("field", ["x", "xd", "R", "J", "M", "h", "g", "Jdot_qd"])
+@pytest.mark.parametrize("bad", [np.nan, np.inf, 1e300])
+def test_a_non_finite_state_gives_finite_torques_within_the_limits(wam, field, bad):
+    q, qd = wam.q_home.copy(), np.full(7, 0.1)
+    state = wam.state(q, qd)
+    value = np.array(getattr(state, field))
+    value.flat[0] = bad
+    broken = dataclasses.replace(state, **{field: value})
+    for mode in ControlMode:
+        out = _controller(wam, mode).torques(q, qd, broken, _command(state.x))
+        assert np.all(np.isfinite(out.tau))
+        assert np.all(np.abs(out.tau) <= wam.tau_max)

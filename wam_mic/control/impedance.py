@@ -17,18 +17,31 @@ saturate at the actuator limits. Two dynamics-compensation modes (:class:`Contro
   arm, whose apparent mass is ``Lambda``; gravity alone is compensated.
 
 Both add ``N^T tau_0`` with ``N^T = I - J^T Jbar^T``, ``Jbar = M^-1 J^T Lambda``, and
-``tau_0`` a posture PD towards ``q_posture`` plus a push away from joint limits.
+``tau_0`` a posture PD towards ``q_posture`` plus a push away from joint limits. ``Lambda``
+and ``M^-1 J^T`` come from :func:`wam_mic.robot.operational_space`, the one place they are
+computed (Cholesky, damped by ``singular_damping``).
+
+A tick runs at 1 kHz on 3- to 7-element arrays, where NumPy's per-call overhead (a few
+hundred ns) outweighs the arithmetic, so the code keeps the calls few: each quantity is
+computed once, the 7x7 projector ``N^T`` is applied as ``J^T Lambda (M^-1 J^T)^T tau_0``
+rather than formed, and the checks are two, each one call: the command's finiteness (a
+policy may send anything) and the torques' bounds (which also catches a non-finite or
+overflowing state). Whatever it is fed, the controller returns finite torques within the
+limits.
 """
 
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 
+from wam_mic.errors import InputError
 from wam_mic.policy.command import ImpedanceCommand
+from wam_mic.robot.wam import operational_space
 
 N_JOINTS = 7
 
@@ -75,7 +88,8 @@ class ControllerConfig:
     """Stiffness of the push away from a joint limit, [N m/rad] per rad inside the margin."""
     singular_damping: float = 1e-6
     """Added to the diagonal of ``J M^-1 J^T`` before inverting it for ``Lambda`` (damped
-    least squares), [1/kg]: keeps ``Lambda`` finite at a singularity."""
+    least squares), [1/kg], > 0: keeps ``Lambda`` finite at a singularity (see
+    :func:`wam_mic.robot.operational_space`)."""
     payload_force: tuple[float, float, float] = (0.0, 0.0, 0.0)
     """Feed-forward force on the flange, task frame, [N]: e.g. the carried bag's weight share,
     upwards, so the policy's (sometimes very soft) stiffness does not have to hold it."""
@@ -101,21 +115,24 @@ def rotation_error(R_ref: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Rotation vector of ``R_ref R^T``, shape (3,), [rad], in the frame of both rotations'
     columns: the rotation that takes ``R`` to ``R_ref`` (log map, robust near 0 and pi)."""
     E = R_ref @ R.T
-    cos = np.clip(0.5 * (np.trace(E) - 1.0), -1.0, 1.0)
-    angle = np.arccos(cos)
-    skew = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+    # Python floats: a 3x3 log map costs less in scalars than in NumPy calls.
+    (e00, e01, e02), (e10, e11, e12), (e20, e21, e22) = E.tolist()
+    cos = min(max(0.5 * (e00 + e11 + e22 - 1.0), -1.0), 1.0)
+    angle = math.acos(cos)
+    skew = (0.5 * (e21 - e12), 0.5 * (e02 - e20), 0.5 * (e10 - e01))
     if angle < 1e-6:
-        return skew  # sin(angle) ~ angle: the skew part is the rotation vector
+        return np.array(skew)  # sin(angle) ~ angle: the skew part is the rotation vector
     if np.pi - angle < 1e-3:
         # Near pi the skew part vanishes; the symmetric part cos I + (1 - cos) n n^T gives
         # the axis n up to sign, and the (small) skew part gives the sign.
         nn = (0.5 * (E + E.T) - cos * np.eye(3)) / (1.0 - cos)
         k = int(np.argmax(np.diag(nn)))
         axis = nn[:, k] / np.sqrt(nn[k, k])
-        if axis @ skew < 0.0:
+        if axis @ np.array(skew) < 0.0:
             axis = -axis
         return angle * axis
-    return angle / np.sin(angle) * skew
+    scale = angle / math.sin(angle)
+    return np.array((scale * skew[0], scale * skew[1], scale * skew[2]))
 
 
 class ImpedanceController:
@@ -147,20 +164,25 @@ class ImpedanceController:
         self.q_max = np.asarray(q_max, dtype=float).copy()
         self.q_posture = np.asarray(q_posture, dtype=float).copy()
         self.R_ref = np.asarray(R_ref, dtype=float).copy()
-        self._payload = np.asarray(self.config.payload_force, dtype=float)
+        self._payload = np.r_[self.config.payload_force, 0.0, 0.0, 0.0]  # force, no torque
         self.joint_damping = (
             np.zeros(N_JOINTS) if joint_damping is None else np.asarray(joint_damping, float)
         )
-        self._eye7 = np.eye(N_JOINTS)
         if np.any(self.tau_max <= 0) or self.tau_max.shape != (N_JOINTS,):
             raise ValueError("tau_max: expected 7 positive torque limits")
+        # Constant per controller: computed once, not every tick.
+        c = self.config
+        self._tau_min = -self.tau_max
+        self._q_free_min = self.q_min + c.limit_margin  # the limit push acts below / above
+        self._q_free_max = self.q_max - c.limit_margin
 
     def _posture_torque(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         c = self.config
         tau_0 = c.K_null * (self.q_posture - q) - c.D_null * qd
-        # Push out of the margin near each limit (zero inside the free range).
-        tau_0 += c.K_limit * np.maximum(0.0, self.q_min + c.limit_margin - q)
-        tau_0 -= c.K_limit * np.maximum(0.0, q - (self.q_max - c.limit_margin))
+        # Push out of the margin near each limit: clipping q to the free range moves it by
+        # (q_min + margin - q) below it, -(q - (q_max - margin)) above it, 0 inside.
+        q_free = np.minimum(np.maximum(q, self._q_free_min), self._q_free_max)
+        tau_0 += c.K_limit * (q_free - q)
         return tau_0
 
     def torques(self, q, qd, state: ArmState, command: ImpedanceCommand) -> ControlOutput:
@@ -171,60 +193,46 @@ class ImpedanceController:
             state: the arm's kinematics and dynamics at ``(q, qd)``.
             command: one (non-batched) command from a policy.
         """
-        inputs = (
-            q,
-            qd,
-            state.x,
-            state.xd,
-            state.J,
-            state.M,
-            state.h,
-            state.Jdot_qd,
-            command.x_des,
-            command.xd_des,
-            command.K_P,
-            command.K_V,
-        )
-        if not all(np.all(np.isfinite(a)) for a in inputs):
-            return self._fallback(state)
-
-        # Finite but absurd inputs (1e300 m away) overflow to inf: caught below, not warned.
+        # Finite but absurd inputs (1e300 m away) overflow to inf: caught, not warned.
         with np.errstate(over="ignore", invalid="ignore"):
-            return self._torques(q, qd, state, command)
+            # One cheap test of the whole command: a NaN or inf in either factor of a dot
+            # product makes it non-finite (NaN * 0 and inf * 0 are NaN); a finite command large
+            # enough to overflow it (entries beyond 1e154) falls back too, as its torques would.
+            if not math.isfinite(
+                np.vdot(command.K_P, command.K_V) + command.x_des @ command.xd_des
+            ):
+                return self._fallback(state)
+            try:
+                return self._torques(q, qd, state, command)
+            except InputError:  # M not positive definite: no arm's, but a caller's mistake
+                return self._fallback(state)
 
     def _torques(self, q, qd, state: ArmState, command: ImpedanceCommand) -> ControlOutput:
         c = self.config
-        u = command.K_P @ (command.x_des - state.x) + command.K_V @ (command.xd_des - state.xd)
         J = state.J
+        u = command.K_P @ (command.x_des - state.x) + command.K_V @ (command.xd_des - state.xd)
+        Lambda, M_inv_JT = operational_space(J, state.M, c.singular_damping)
         omega = J[3:] @ qd
-        M_inv_JT = np.linalg.solve(state.M, J.T)  # (7, 6)
-        inverse_inertia = J @ M_inv_JT
-        inverse_inertia[np.diag_indices(6)] += c.singular_damping
-        Lambda = np.linalg.inv(inverse_inertia)
-        Lambda = 0.5 * (Lambda + Lambda.T)
         e_rot = rotation_error(self.R_ref, state.R)
+        tau_0 = self._posture_torque(q, qd)
 
         if c.mode is ControlMode.UNIT_MASS:
             a = np.concatenate([u, c.K_rot * e_rot - c.D_rot * omega])
-            wrench = Lambda @ (a - state.Jdot_qd)
+            wrench = Lambda @ (a - state.Jdot_qd) + self._payload
             bias = state.h + self.joint_damping * qd
         else:
-            wrench = np.concatenate([u, c.K_rot * e_rot - c.D_rot * omega])
+            wrench = np.concatenate([u, c.K_rot * e_rot - c.D_rot * omega]) + self._payload
             bias = state.g
-        wrench[:3] += self._payload
-        # Dynamically consistent null-space projector N^T = I - J^T Jbar^T, Jbar = M^-1 J^T Lambda.
-        N_T = self._eye7 - J.T @ (Lambda @ M_inv_JT.T)
-        tau = J.T @ wrench + bias + N_T @ self._posture_torque(q, qd)
-        if not np.all(np.isfinite(tau)):
+        # N^T tau_0 = tau_0 - J^T Jbar^T tau_0: the posture torque in the dynamically consistent
+        # null space, Jbar^T = Lambda (M^-1 J^T)^T; applied, not formed as a 7x7 matrix.
+        tau = J.T @ (wrench - Lambda @ (M_inv_JT.T @ tau_0)) + bias + tau_0
+        # One test for the common tick: within the limits, hence finite (NaN compares False).
+        if (np.abs(tau) <= self.tau_max).all():
+            return ControlOutput(tau=tau, u=u, wrench=wrench, saturated=False, fallback=False)
+        if not np.isfinite(tau).all():
             return self._fallback(state)
-        clipped = np.clip(tau, -self.tau_max, self.tau_max)
-        return ControlOutput(
-            tau=clipped,
-            u=u,
-            wrench=wrench,
-            saturated=bool(np.any(clipped != tau)),
-            fallback=False,
-        )
+        clipped = np.minimum(np.maximum(tau, self._tau_min), self.tau_max)
+        return ControlOutput(tau=clipped, u=u, wrench=wrench, saturated=True, fallback=False)
 
     def _fallback(self, state: ArmState) -> ControlOutput:
         """Gravity compensation alone (or zero torque if even that is not finite)."""
