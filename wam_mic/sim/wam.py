@@ -130,13 +130,31 @@ def simulate_wam(
     )
 
     f_ext = pulse_forces(tuple(perturbations), time)
+    # Set the EE force only where it is on, and on the tick after a pulse ends (to zero it):
+    # with no pulses the loop never calls it.
+    pushed = np.any(f_ext != 0.0, axis=1)
+    set_force = pushed | np.r_[False, pushed[:-1]]
     hand_positions = hand(time)
+    # The log, allocated once and filled in place.
     log_q, log_qd, log_tau = (np.empty((n_ticks, 7)) for _ in range(3))
     log_x, log_xd, log_u = (np.empty((n_ticks, 3)) for _ in range(3))
     log_bag = np.empty((n_ticks, 7))
     log_saturated = np.zeros(n_ticks, dtype=bool)
+    commands = ImpedanceCommand(
+        **{
+            name: np.empty((n_ticks, *np.shape(getattr(first, name))))
+            for name in ("x_des", "xd_des", "K_P", "K_V", "variance", "energy")
+        }
+    )
+    log_x_des, log_xd_des, log_K_P, log_K_V, log_variance, log_energy = (
+        commands.x_des,
+        commands.xd_des,
+        commands.K_P,
+        commands.K_V,
+        commands.variance,
+        commands.energy,
+    )
     bag = slice(scene.bag_qpos_adr, scene.bag_qpos_adr + 7)
-    commands: list[ImpedanceCommand] = []
     report_every = max(1, n_ticks // 100)
     sample_every = 0
     if monitor is not None:
@@ -151,12 +169,15 @@ def simulate_wam(
         state = robot.state(q, qd)
         out = controller.torques(q, qd, state, command)
         scene.set_torques(data, out.tau)
-        scene.apply_ee_force(data, f_ext[n])
+        if set_force[n]:
+            scene.apply_ee_force(data, f_ext[n])
         log_q[n], log_qd[n], log_tau[n] = q, qd, out.tau
         log_x[n], log_xd[n], log_u[n] = state.x, state.xd, out.u
         log_bag[n] = data.qpos[bag]
         log_saturated[n] = out.saturated
-        commands.append(command)
+        log_x_des[n], log_xd_des[n] = command.x_des, command.xd_des
+        log_K_P[n], log_K_V[n] = command.K_P, command.K_V
+        log_variance[n], log_energy[n] = command.variance, command.energy
         mujoco.mj_step(model, data)
         if sample_every and n % sample_every == 0:
             monitor.sample(time[n], scene, data, state, command, p_hand)
@@ -169,7 +190,7 @@ def simulate_wam(
         hand=hand_positions,
         x=log_x,
         xd=log_xd,
-        command=ImpedanceCommand.concatenate(commands),
+        command=commands,
         u=log_u,
         f_ext=f_ext,
         q=log_q,
