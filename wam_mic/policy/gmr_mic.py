@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from scipy.linalg import lapack
@@ -49,6 +50,17 @@ class GMRParameters:
             raise InputError(f"init: expected a GMMInit, got {self.init!r}")
 
 
+class _PerTick(NamedTuple):
+    """What the per-tick path of :class:`GMRPolicy` needs, prepared by its ``fit``."""
+
+    conditioner: Conditioner
+    """GMR on the input dimensions."""
+    lqr: LQRSolver
+    """The Riccati solver for the fitted ``R``."""
+    energy: np.ndarray
+    """``diag(lambda_R R^-1)``, shape (3,), [m^2/s^2]."""
+
+
 class GMRPolicy:
     """Minimal intervention control from a GMM of the demonstrations (Calinon et al., 2014).
 
@@ -91,10 +103,7 @@ class GMRPolicy:
         self._R: np.ndarray | None = None
         self._gmm: GaussianMixture | None = None
         self._n_inputs = 0
-        # The per-tick path's terms, prepared by fit().
-        self._conditioner: Conditioner | None = None
-        self._lqr: LQRSolver | None = None
-        self._energy = np.empty(N_DOF)
+        self._per_tick: _PerTick | None = None
 
     def fit(
         self,
@@ -155,9 +164,11 @@ class GMRPolicy:
         )
         self._R = R_fit
         self._n_inputs = inputs_list[0].shape[1]
-        self._conditioner = self._gmm.conditioner(self.input_indices)
-        self._lqr = LQRSolver(R_fit)
-        self._energy = p.lambda_R * np.diag(np.linalg.inv(R_fit))
+        energy = p.lambda_R * np.diag(np.linalg.inv(R_fit))
+        energy.setflags(write=False)
+        self._per_tick = _PerTick(
+            self._gmm.conditioner(self.input_indices), LQRSolver(R_fit), energy
+        )
         return self
 
     @property
@@ -217,13 +228,14 @@ class GMRPolicy:
         A float64 array of shape (D_in,) takes the per-tick path of the class docstring;
         anything else (a batch, a list) the checked one.
         """
+        per_tick = self._per_tick
         if (
-            type(query) is np.ndarray
+            per_tick is not None
+            and type(query) is np.ndarray
             and query.shape == (self._n_inputs,)
             and query.dtype == np.float64
-            and self._conditioner is not None
         ):
-            return self._command(query)
+            return self._command(per_tick, query)
         mean, covariance = self.predict(query)
         Q = _inverse_spd(covariance, self.parameters.reg_covar)
         if Q.ndim == 2:
@@ -238,13 +250,15 @@ class GMRPolicy:
             K_P=K_P,
             K_V=K_V,
             variance=np.diagonal(covariance, axis1=-2, axis2=-1).copy(),
-            energy=np.broadcast_to(self._energy, mean[..., :N_DOF].shape).copy(),
+            energy=np.broadcast_to(
+                self.parameters.lambda_R * np.diag(np.linalg.inv(self.R)), mean[..., :N_DOF].shape
+            ).copy(),
         )
 
-    def _command(self, query: np.ndarray) -> ImpedanceCommand:
+    def _command(self, per_tick: _PerTick, query: np.ndarray) -> ImpedanceCommand:
         """The per-tick path: one query (D_in,), float64, of the right length."""
         try:
-            mean, covariance = self._conditioner.one(query)
+            mean, covariance = per_tick.conditioner.one(query)
         except InputError as exc:  # a NaN, or the far-query overflow: name our field
             raise InputError(f"query: {str(exc).removeprefix('x_in: ')}") from None
         # Q = Sigma^-1 with the eigenvalue floor of _inverse_spd; LAPACK's symmetric solver
@@ -254,14 +268,14 @@ class GMRPolicy:
             Q = _inverse_spd(covariance, self.parameters.reg_covar)
         else:
             Q = (vectors / np.maximum(eigenvalues, self.parameters.reg_covar)) @ vectors.T
-        K_P, K_V = self._lqr.gains(Q)
+        K_P, K_V = per_tick.lqr.gains(Q)
         return ImpedanceCommand(
             x_des=mean[:N_DOF],
             xd_des=mean[N_DOF:],
             K_P=K_P,
             K_V=K_V,
             variance=covariance.diagonal().copy(),
-            energy=self._energy.copy(),
+            energy=per_tick.energy.copy(),
         )
 
 
