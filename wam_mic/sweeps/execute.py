@@ -4,9 +4,10 @@ Backends:
 
 - ``local`` (the default): a :class:`concurrent.futures.ProcessPoolExecutor` of ``workers``
   processes started by ``spawn`` (MuJoCo's OpenGL and ``fork`` do not mix).
-- ``ray`` (``pip install 'wam_mic[cluster]'``): a local Ray instance of ``workers`` CPUs on
-  127.0.0.1, its dashboard and usage statistics off; or an existing cluster (``address``),
-  whose nodes need wam_mic installed. The demonstrations travel as bytes in Ray's object
+- ``ray`` (``pip install 'wam_mic[cluster]'``): a local Ray instance of ``workers`` CPUs,
+  its servers on loopback only, its dashboard and usage statistics off (unless Ray was
+  imported and configured before); or an existing cluster (``address``), whose nodes need
+  wam_mic installed. The demonstrations travel as bytes in Ray's object
   store, so the workers need no shared file system.
 
 Both run :func:`wam_mic.sweeps.worker.run_task` with one BLAS thread, so the results are the
@@ -160,18 +161,21 @@ def execute(
     recordings: bool = False,
     rate: float = 100.0,
     progress: bool | None = None,
+    figures: bool = True,
 ) -> SweepReport:
     """Run the variants not yet done in ``out_dir``, write each one's outputs, then the
     results table and figures (:mod:`wam_mic.sweeps.table`, :mod:`wam_mic.sweeps.figures`).
 
-    ``progress``: ``None`` shows the bar on a terminal only. A ``KeyboardInterrupt`` stops
+    ``progress``: ``None`` shows the bar on a terminal only; ``figures=False`` writes the
+    table alone. A ``KeyboardInterrupt`` stops
     the workers and returns with ``interrupted`` set, the finished variants kept and
     tabulated (no figures).
 
     Raises:
         InputError: bad backend options, or an unreadable demonstration file.
     """
-    from wam_mic.sweeps import figures, table
+    from wam_mic.sweeps import table
+    from wam_mic.sweeps.figures import write_figures
 
     check_backend(backend, workers, address)
     workers = workers or default_workers()
@@ -207,8 +211,8 @@ def execute(
     elapsed = time.perf_counter() - started
     rows = table.rows(sweep, variants, runs_dir)
     written = list(table.write_table(rows, out_dir))
-    if not interrupted:
-        written += figures.write_figures(sweep, rows, out_dir / "figures")
+    if figures and not interrupted:
+        written += write_figures(sweep, rows, out_dir / "figures")
     statuses = Counter(row["status"] for row in rows)
     failures = tuple(
         (row["variant"], row["hash"], row["status"], row.get("error") or "")
@@ -387,14 +391,18 @@ def _ray(tasks: list[Task], bundle: Bundle, workers: int, address: str | None) -
     """Run ``tasks`` as Ray tasks (one CPU each); yield outcomes as they finish."""
     if not tasks:
         return
-    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # read when Ray is imported
+    # Both read when Ray is imported. A local instance's node is 127.0.0.1 and its servers
+    # listen on loopback only: Ray's single-machine mode (its default on macOS and Windows).
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    if address is None:
+        os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
     import ray
 
     started_here = not ray.is_initialized()
     if started_here:
         options: dict[str, Any] = {"log_to_driver": False, "logging_level": "WARNING"}
         if address is None:
-            options.update(num_cpus=workers, include_dashboard=False, _node_ip_address="127.0.0.1")
+            options.update(num_cpus=workers, include_dashboard=False)
         ray.init(address=address, **options)
     remote = ray.remote(num_cpus=1, max_retries=0)(worker.run_task)
     pending: list = []

@@ -1,0 +1,491 @@
+"""Sweeps: sweep files resolve into validated variants; the runs, the table, resume, SIGINT,
+failures, and the same results whatever the backend and the number of workers."""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import importlib.util
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import pytest
+import tomli_w
+
+from wam_mic.errors import InputError
+from wam_mic.experiments import load_scenario
+from wam_mic.sweeps import bundled_sweeps, flatten, load_sweep, read_table, resolve
+from wam_mic.sweeps import worker as sweep_worker
+from wam_mic.sweeps.__main__ import main
+from wam_mic.sweeps.execute import demonstration_bundle, execute, record
+from wam_mic.sweeps.table import rows as table_rows
+from wam_mic.sweeps.table import to_arrow
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+TIMING = {"elapsed_s", "wall_time_s", "real_time_factor"}
+"""Columns that measure the machine, not the run."""
+
+
+def unit_mass_base(folder: Path, **changes) -> Path:
+    """``transport_unit_mass`` cut to 1 s, written into ``folder`` (its demonstrations as
+    ``bundled:`` paths so that they resolve from there)."""
+    repo = Path(__file__).resolve().parents[1]
+    table = tomllib.loads((repo / "scenarios" / "transport_unit_mass.toml").read_text())
+    table["duration"] = 1.0
+    table["demonstrations"]["files"] = [f"bundled:{f}" for f in table["demonstrations"]["files"]]
+    table.update(changes)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "base.toml"
+    path.write_text(tomli_w.dumps(table))
+    return path
+
+
+def write_sweep(folder: Path, text: str, name: str = "sweep.toml") -> Path:
+    unit_mass_base(folder)
+    path = folder / name
+    path.write_text(text)
+    return path
+
+
+SMALL = """
+base = "base.toml"
+[[axis]]
+key = "policy.lambda_R"
+values = [0.05, 0.2]
+[[axis]]
+key = "policy.kind"
+values = ["gp", "gmm"]
+"""
+"""Four unit-mass variants: one numeric axis, one categorical."""
+
+
+def same_results(a: list[dict], b: list[dict]) -> None:
+    assert len(a) == len(b)
+    for row_a, row_b in zip(a, b, strict=True):
+        assert set(row_a) == set(row_b)
+        differ = [k for k in row_a if k not in TIMING and row_a[k] != row_b[k]]
+        assert not differ, f"variant {row_a['variant']}: {differ[:5]}"
+
+
+# --- the sweep file and its variants ------------------------------------------------------
+
+
+def test_grid_takes_every_combination_and_repeats_count_seeds(tmp_path):
+    sweep = load_sweep(
+        write_sweep(
+            tmp_path, SMALL.replace('base = "base.toml"', 'base = "base.toml"\nrepeats = 2')
+        )
+    )
+    variants = resolve(sweep, tmp_path / "out" / "runs")
+    assert len(variants) == 2 * 2 * 2
+    combos = [(v.scenario.policy.lambda_R, v.scenario.policy.kind, v.seed) for v in variants]
+    assert combos[:4] == [(0.05, "gp", 0), (0.05, "gp", 1), (0.05, "gmm", 0), (0.05, "gmm", 1)]
+    assert combos[-1] == (0.2, "gmm", 1)
+    assert [v.index for v in variants] == list(range(8))
+    assert len({v.hash for v in variants}) == 8
+    # the hash is that of scenario.toml's text and the seed, the same on every resolve
+    first = variants[0]
+    text = f"{first.toml}\n# seed {first.seed}\n"
+    assert first.hash == hashlib.sha256(text.encode()).hexdigest()[:16]
+    assert [v.hash for v in resolve(sweep, tmp_path / "out" / "runs")] == [v.hash for v in variants]
+    assert tomllib.loads(first.toml)["seed"] == 0 and tomllib.loads(variants[1].toml)["seed"] == 1
+
+
+def test_zip_takes_axes_together_and_spacings_give_their_values(tmp_path):
+    path = write_sweep(
+        tmp_path,
+        """
+base = "base.toml"
+mode = "zip"
+[[axis]]
+key = "policy.lambda_R"
+logspace = [0.01, 1.0, 3]
+[[axis]]
+key = "policy.length_scale"
+linspace = [0.05, 0.15, 3]
+[[axis]]
+key = "policy.n_components"
+linspace = [2, 4, 3]
+""",
+    )
+    sweep = load_sweep(path)
+    assert sweep.axes[0].values == (0.01, 0.1, 1.0) and sweep.axes[0].spacing == "log"
+    assert sweep.axes[1].values == (0.05, 0.1, 0.15)
+    assert sweep.axes[2].values == (2, 3, 4)  # integers where every value is one
+    policies = [v.scenario.policy for v in resolve(sweep, tmp_path / "runs")]
+    assert [(p.lambda_R, p.length_scale, p.n_components) for p in policies] == [
+        (0.01, 0.05, 2),
+        (0.1, 0.1, 3),
+        (1.0, 0.15, 4),
+    ]
+
+
+def test_list_items_by_index_several_keys_and_along(tmp_path):
+    base = unit_mass_base(
+        tmp_path, perturbations=[{"start": 0.2, "duration": 0.05}, {"start": 0.6, "duration": 0.05}]
+    )
+    (tmp_path / "one.toml").write_text(
+        f'base = "{base.name}"\n[[axis]]\nkey = "perturbations.1.force"\nvalues = [[-10.0, 0, 0]]\n'
+    )
+    (pulse,) = resolve(load_sweep(tmp_path / "one.toml"), tmp_path / "runs")
+    assert pulse.scenario.perturbations[0].force == (-50.0, -50.0, -50.0)  # the default
+    assert pulse.scenario.perturbations[1].force == (-10.0, 0.0, 0.0)
+    (tmp_path / "both.toml").write_text(
+        f"""
+base = "{base.name}"
+[[axis]]
+name = "push"
+key = ["perturbations.0.force", "perturbations.1.force"]
+values = [10.0, 100.0]
+along = [[-1, 0, 0], [0, 0, -2]]
+"""
+    )
+    sweep = load_sweep(tmp_path / "both.toml")
+    variants = resolve(sweep, tmp_path / "runs")
+    forces = [v.scenario.perturbations[0].force for v in variants]
+    assert forces == [(-10.0, 0, 0), (-100.0, 0, 0), (0, 0, -10.0), (0, 0, -100.0)]
+    assert all(
+        v.scenario.perturbations[1].force == v.scenario.perturbations[0].force for v in variants
+    )
+    columns = variants[2].columns(sweep.axes)
+    assert columns["push"] == "[0.0, 0.0, -10.0]" and columns["push.2"] == -10.0
+    assert columns["push.magnitude"] == 10.0 and columns["push.direction"] == "[0.0, 0.0, -2.0]"
+
+
+@pytest.mark.parametrize(
+    ("sweep_text", "message"),
+    [
+        ('base = "base.toml"\nbogus = 1\n', "unknown key 'bogus'"),
+        ('base = "nowhere.toml"\n', "base: no such scenario file"),
+        ('base = "base.toml"\nrepeats = 0\n', "repeats: expected an integer >= 1"),
+        ('base = "base.toml"\nmode = "cross"\n', "mode: 'cross' is not one of"),
+        (
+            'base = "base.toml"\n[[axis]]\nkey = "seed"\nvalues = [1]\nlinspace = [0, 1, 2]\n',
+            "axis 1 (seed): needs exactly one of values, linspace, logspace",
+        ),
+        (
+            'base = "base.toml"\n[[axis]]\nkey = "policy.lambda_R"\nlogspace = [0, 1, 3]\n',
+            "logspace: a and b are the end values and must be > 0",
+        ),
+        (
+            'base = "base.toml"\nmode = "zip"\n[[axis]]\nkey = "seed"\nvalues = [1, 2]\n'
+            '[[axis]]\nkey = "duration"\nvalues = [1.0]\n',
+            "mode = 'zip' takes axes of equal length",
+        ),
+        (
+            'base = "base.toml"\n[[axis]]\nkey = "seed"\nvalues = [1, 2]\n'
+            '[[axis]]\nkey = "policy.kindd"\nvalues = ["gp"]\n',
+            (
+                "axis 2 (policy.kindd), variant 1 (seed=1, policy.kindd=gp): ",
+                "base.toml: policy: unknown key 'kindd'",
+            ),
+        ),
+        (
+            'base = "base.toml"\n[[axis]]\nkey = "policy.lambda_R"\nvalues = [0.1, -1.0]\n'
+            '[[axis]]\nkey = "policy.kind"\nvalues = ["gp", "svm"]\n',
+            "axis 2 (policy.kind), variant 2 (policy.lambda_R=0.1, policy.kind=svm)",
+        ),
+        (
+            'base = "base.toml"\n[[axis]]\nkey = "perturbations.0.force"\nvalues = [[1, 0, 0]]\n',
+            "perturbations: no such list to index",
+        ),
+        (
+            'base = "base.toml"\n[[axis]]\nkey = "demonstrations.files.7"\nvalues = ["x.npz"]\n',
+            "demonstrations.files has 5 item(s); no item '7'",
+        ),
+    ],
+)
+def test_bad_sweep_input_names_the_key_axis_and_variant(tmp_path, sweep_text, message):
+    path = write_sweep(tmp_path, sweep_text)
+    with pytest.raises(InputError) as error:
+        resolve(load_sweep(path), tmp_path / "out" / "runs")
+    for fragment in (message,) if isinstance(message, str) else message:
+        assert fragment in str(error.value)
+    assert str(path) in str(error.value) and "\n" not in str(error.value)
+
+
+def test_the_bundled_sweeps_resolve(tmp_path):
+    sweeps = {path.stem: load_sweep(path) for path in bundled_sweeps()}
+    assert set(sweeps) == {"push_magnitude", "hyperparameters"}
+    push = resolve(sweeps["push_magnitude"], tmp_path / "push" / "runs")
+    assert len(push) == 6 * 3 * 2 and {v.scenario.plant.kind for v in push} == {"wam"}
+    magnitudes = sorted({max(abs(f) for f in v.scenario.perturbations[0].force) for v in push})
+    assert magnitudes[0] == 10.0 and magnitudes[-1] == 200.0 and {50.0, 100.0} <= set(magnitudes)
+    for v in push:  # one axis at a time, the same push in the lift and the carry
+        lift, carry = v.scenario.perturbations
+        assert (lift.start, carry.start) == (1.5, 5.5) and lift.force == carry.force
+        assert sum(f != 0 for f in lift.force) == 1
+    assert {v.scenario.policy.kind for v in push} == {"gp", "gmm"}
+    hyper = resolve(sweeps["hyperparameters"], tmp_path / "hyper" / "runs")
+    assert len(hyper) == 25 and {v.scenario.name for v in hyper} == {"transport"}
+    assert 0.1 in {v.scenario.policy.lambda_R for v in hyper}
+    assert 0.1 in {v.scenario.policy.length_scale for v in hyper}
+    assert load_sweep("push_magnitude").path == sweeps["push_magnitude"].path  # by name
+
+
+def test_dry_run_validates_and_writes_nothing(tmp_path, capsys):
+    path = write_sweep(tmp_path, SMALL)
+    assert main([str(path), "--out", str(tmp_path / "out"), "--dry-run"]) == 0
+    assert "4 variants valid" in capsys.readouterr().out
+    assert not (tmp_path / "out").exists()
+
+
+def test_bad_input_exits_2_with_one_line_and_writes_nothing(tmp_path, capsys):
+    path = write_sweep(tmp_path, SMALL.replace('"gmm"]', '"gmm", "svm"]'))
+    assert main([str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "axis 2 (policy.kind), variant 3" in err
+    assert not (tmp_path / "out").exists()
+    assert main([str(tmp_path / "none.toml")]) == 2
+    assert main([str(path), "--workers", "0", "--out", str(tmp_path / "out")]) == 2
+    assert main([str(path), "--address", "x:1", "--out", str(tmp_path / "out")]) == 2
+    assert not (tmp_path / "out").exists()
+
+
+# --- the table ----------------------------------------------------------------------------
+
+
+def test_flatten_names_every_number_generically():
+    summary = {
+        "scenario": "s",
+        "seed": 3,
+        "parameters": {"policy": {"lambda_R": 0.1}},
+        "versions": {"numpy": "2"},
+        "stochastic": False,
+        "tracking": {"rms_position_m": {"x1": 1e-3, "norm": 2e-3}},
+        "perturbations": [
+            {"start_s": 1.5, "force_N": [-50.0, 0.0, 0.0], "max_deviation_m": {"x2": 0.01}},
+            {"start_s": 5.5, "recovery_s": 0.4, "max_deviation_m": {"x2": 0.02}},
+        ],
+        "uncertainty": {"points": {"gp": [{"name": "p1", "stiffness": {"x2": 1.1}}]}},
+        "torques": None,
+        "limits": {"min_joint_margin_rad": 0.2},  # keys others add appear as they are
+        "real_time_factor": 12.0,
+    }
+    assert flatten(summary) == {
+        "stochastic": False,
+        "tracking.rms_position_m.x1": 1e-3,
+        "tracking.rms_position_m.norm": 2e-3,
+        "perturbations.0.start_s": 1.5,
+        "perturbations.0.force_N.0": -50.0,
+        "perturbations.0.force_N.1": 0.0,
+        "perturbations.0.force_N.2": 0.0,
+        "perturbations.0.max_deviation_m.x2": 0.01,
+        "perturbations.1.start_s": 5.5,
+        "perturbations.1.recovery_s": 0.4,
+        "perturbations.1.max_deviation_m.x2": 0.02,
+        "uncertainty.points.gp.p1.stiffness.x2": 1.1,
+        "limits.min_joint_margin_rad": 0.2,
+        "real_time_factor": 12.0,
+    }
+
+
+def test_columns_are_typed_by_their_values():
+    table = to_arrow(
+        [
+            {"variant": 0, "status": "ok", "a": 1, "b": 1, "c": True, "d": "x"},
+            {"variant": 1, "status": "error", "a": 2, "b": 2.5, "d": 3, "e": 1.0},
+        ]
+    )
+    types = {field.name: str(field.type) for field in table.schema}
+    assert types["a"] == "int64" and types["b"] == "double" and types["c"] == "bool"
+    assert types["d"] == "string" and table.column("d").to_pylist() == ["x", "3"]
+    assert table.column("e").to_pylist() == [None, 1.0] and types["hash"] == "string"
+
+
+# --- running -------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def small_sweep(tmp_path_factory):
+    """The four unit-mass variants, run once on two local workers through the command."""
+    folder = tmp_path_factory.mktemp("sweep")
+    path = write_sweep(folder, SMALL)
+    out = folder / "out"
+    started = time.perf_counter()
+    code = main([str(path), "--out", str(out), "--workers", "2"])
+    return path, out, code, time.perf_counter() - started
+
+
+def test_a_sweep_writes_each_run_the_table_and_figures(small_sweep):
+    path, out, code, _ = small_sweep
+    assert code == 0
+    sweep = load_sweep(path)
+    variants = resolve(sweep, out / "runs")
+    rows = read_table(out / "results.parquet")
+    assert [r["variant"] for r in rows] == [0, 1, 2, 3]
+    for variant, row in zip(variants, rows, strict=True):
+        run_dir = out / "runs" / variant.hash
+        assert (run_dir / "scenario.toml").read_text() == variant.toml
+        summary = json.loads((run_dir / "summary.json").read_text())
+        assert summary["seed"] == row["seed"] == 0 and row["status"] == "ok"
+        assert summary["parameters"]["policy"]["kind"] == row["policy.kind"]
+        assert summary["demonstrations"][0]["path"] == "bundled:data/transport_demo_0.npz"
+        # the run's scenario.toml reproduces the variant
+        assert load_scenario(run_dir / "scenario.toml").policy == variant.scenario.policy
+        assert row["tracking.rms_position_m.x2"] == summary["tracking"]["rms_position_m"]["x2"]
+        assert row["uncertainty.points.gp.p1.stiffness.x2"] > 0 and row["elapsed_s"] > 0
+        assert not (run_dir / "recording.rrd").exists()
+    assert rows[0]["policy.lambda_R"] == 0.05 and rows[1]["policy.kind"] == "gmm"
+    assert "uncertainty.points.gmm.p3.damping.x3" in rows[0]
+    csv_lines = (out / "results.csv").read_text().splitlines()
+    assert len(csv_lines) == 5 and csv_lines[0].startswith('"variant","hash","repeat","seed"')
+    figures = sorted(p.name for p in (out / "figures").glob("*.png"))
+    assert figures == ["gains.max_stiffness.png", "tracking.rms_position_m.png"]
+    report = json.loads((out / "sweep.json").read_text())
+    assert report["ran"] == 4 and report["runs_per_minute"] > 0
+    assert not [p for p in out.rglob("*") if p.name.endswith(".tmp")]
+
+
+def test_a_variant_runs_as_in_process(small_sweep):
+    """The worker's run equals a run of the variant's scenario here (to rounding: BLAS
+    threads differ), its summary naming the demonstrations as the scenario does."""
+    from wam_mic.experiments import run
+
+    path, out, _, _ = small_sweep
+    variant = resolve(load_sweep(path), out / "runs")[1]
+    here = run(variant.scenario).summary
+    there = json.loads((out / "runs" / variant.hash / "summary.json").read_text())
+    assert there["parameters"] == json.loads(json.dumps(here["parameters"]))
+    assert there["demonstrations"] == here["demonstrations"]
+    for key, value in flatten(here).items():
+        if key not in TIMING and isinstance(value, float):
+            assert math.isclose(flatten(there)[key], value, rel_tol=1e-9, abs_tol=1e-12), key
+
+
+def test_resume_skips_what_is_done_and_one_worker_gives_the_same(small_sweep):
+    path, out, _, _ = small_sweep
+    sweep = load_sweep(path)
+    variants = resolve(sweep, out / "runs")
+    before = read_table(out / "results.parquet")
+    report = execute(sweep, variants, out, workers=2, progress=False, figures=False)
+    assert (report.ran, report.skipped) == (0, 4)
+    assert read_table(out / "results.parquet") == before
+    # a missing summary, and one marked interrupted, run again (on one worker); no other
+    (out / "runs" / variants[0].hash / "summary.json").unlink()
+    marked = out / "runs" / variants[3].hash / "summary.json"
+    marked.write_text(json.dumps({**json.loads(marked.read_text()), "status": "interrupted"}))
+    untouched = (out / "runs" / variants[1].hash / "summary.json").stat().st_mtime_ns
+    report = execute(sweep, variants, out, workers=1, progress=False, figures=False)
+    assert (report.ran, report.skipped) == (2, 2)
+    assert (out / "runs" / variants[1].hash / "summary.json").stat().st_mtime_ns == untouched
+    same_results(read_table(out / "results.parquet"), before)
+
+
+def test_the_same_results_on_ray(small_sweep, tmp_path, monkeypatch):
+    if importlib.util.find_spec("ray") is None and not os.environ.get("CI"):
+        pytest.skip("Ray is not installed (pip install '.[cluster]')")
+    monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")
+    monkeypatch.setenv("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # loopback only
+    path, out, _, _ = small_sweep
+    sweep = load_sweep(path)
+    on_ray = tmp_path / "ray"
+    variants = resolve(sweep, on_ray / "runs")[1:3]  # GMM and GP
+    report = execute(
+        sweep, variants, on_ray, backend="ray", workers=2, progress=False, figures=False
+    )
+    assert report.ran == 2 and report.statuses == {"ok": 2}
+    same_results(read_table(on_ray / "results.parquet"), read_table(out / "results.parquet")[1:3])
+
+
+def test_a_failing_variant_is_recorded_and_the_sweep_goes_on(tmp_path, capsys):
+    (tmp_path / "corrupt.npz").write_bytes(b"not a zip file")
+    path = write_sweep(
+        tmp_path,
+        """
+base = "base.toml"
+[[axis]]
+key = "demonstrations.files"
+values = [["bundled:data/transport_demo_0.npz"], ["corrupt.npz"]]
+[[axis]]
+key = "uncertainty.compare_baseline"
+values = [false]
+""",
+    )
+    out = tmp_path / "out"
+    assert main([str(path), "--out", str(out), "--workers", "2"]) == 3
+    assert "variant 1" in capsys.readouterr().out
+    ok, bad = read_table(out / "results.parquet")
+    assert ok["status"] == "ok" and ok["error"] is None
+    assert bad["status"] == "bad_input" and "corrupt.npz: not a readable NPZ" in bad["error"]
+    assert "wam_mic_sweep_" not in bad["error"]  # named as the scenario names it
+    assert bad["demonstrations.files"] == '["corrupt.npz"]' and bad["ticks"] is None
+    summary = json.loads((out / "runs" / bad["hash"] / "summary.json").read_text())
+    assert summary["status"] == "bad_input" and summary["error"] == bad["error"]
+
+
+def test_errors_and_degraded_summaries_keep_their_status(tmp_path, monkeypatch):
+    run_module = importlib.import_module("wam_mic.experiments.run")  # not the function
+
+    sweep = load_sweep(write_sweep(tmp_path, SMALL))
+    variants = resolve(sweep, tmp_path / "runs")
+    bundle, entries = demonstration_bundle(variants[:1])
+    task = sweep_worker.Task(variants[0].hash, "base", variants[0].toml, entries[variants[0].hash])
+
+    def broken(scenario, **_):
+        raise RuntimeError("the simulator\nblew up")
+
+    monkeypatch.setattr(run_module, "run", broken)
+    outcome = sweep_worker.run_task(task, bundle)
+    assert (outcome.status, outcome.error) == ("error", "RuntimeError: the simulator blew up")
+
+    degraded_run = SimpleNamespace(summary={"status": "degraded", "ticks": 3})
+    monkeypatch.setattr(run_module, "run", lambda scenario, **_: degraded_run)
+    degraded = sweep_worker.run_task(task, bundle)
+    assert degraded.status == "degraded"
+    record(variants[0], outcome, tmp_path / "runs" / variants[0].hash)
+    record(variants[1], degraded, tmp_path / "runs" / variants[1].hash)
+    rows = table_rows(sweep, variants, tmp_path / "runs")
+    assert [(r["status"], r.get("ticks")) for r in rows] == [("error", None), ("degraded", 3)]
+
+
+def test_sigint_keeps_what_is_done_and_exits_130(tmp_path):
+    path = write_sweep(
+        tmp_path,
+        'base = "base.toml"\n[[axis]]\nkey = "policy.lambda_R"\nlinspace = [0.05, 0.5, 40]\n',
+    )
+    out = tmp_path / "out"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "wam_mic.sweeps", str(path), "--out", str(out), "--workers", "1"],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 60
+    while len(list(out.glob("runs/*/summary.json"))) < 2 and time.monotonic() < deadline:
+        time.sleep(0.02)
+    process.send_signal(signal.SIGINT)
+    stdout, _ = process.communicate(timeout=60)
+    assert process.returncode == 130, stdout
+    done = list(out.glob("runs/*/summary.json"))
+    assert 2 <= len(done) < 40 and "interrupted" in stdout
+    assert len(read_table(out / "results.parquet")) == len(done)
+    assert not [p for p in out.rglob("*") if p.name.endswith(".tmp")]
+
+
+def test_one_short_wam_variant_runs_in_a_worker(tmp_path):
+    """MuJoCo and Pinocchio in a spawned worker, on the bundled perturbation scenario."""
+    path = tmp_path / "wam.toml"
+    path.write_text(
+        'base = "perturbation"\n'
+        '[[axis]]\nkey = "duration"\nvalues = [0.2]\n'
+        '[[axis]]\nkey = "perturbations.0.start"\nvalues = [0.05]\n'
+        '[[axis]]\nkey = "perturbations.1.start"\nvalues = [0.1]\n'
+        '[[axis]]\nkey = "uncertainty.compare_baseline"\nvalues = [false]\n'
+    )
+    out = tmp_path / "out"
+    assert main([str(path), "--out", str(out), "--workers", "1"]) == 0
+    (row,) = read_table(out / "results.parquet")
+    assert row["status"] == "ok" and row["torques.saturated_fraction"] == 0.0
+    assert row["perturbations.0.max_deviation_m.x1"] > 0 and row["perturbations.1.start_s"] == 0.1
+    assert len([c for c in row if c.startswith("torques.max_abs_Nm.")]) == 7
