@@ -67,7 +67,7 @@ class GaussianMixture:
     converged: bool = False
     """Whether EM stopped because the mean log-likelihood changed by less than ``tol``."""
     _chol: np.ndarray = field(init=False, repr=False, compare=False)
-    _cache: dict = field(init=False, repr=False, compare=False)
+    _cache: dict[tuple[int, ...], Conditioner] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         # Copies: the arrays are frozen below, and the caller's must stay writeable.

@@ -124,7 +124,8 @@ class GMRPolicy:
             positions: EE positions [m], shape (T, 3), or a list like ``inputs``.
             velocities: EE velocities [m/s], shape (T, 3), or a list like ``inputs``.
             n_components: number of Gaussians (the paper: 4 for 5 demonstrations).
-            seed: seed or generator for the k-means++ seeding (unused by the time-based one).
+            seed: seed or generator of the k-means start (``init=GMMInit.KMEANS_PLUSPLUS``);
+                the default time-based start is deterministic and ignores it.
             R: constant effort penalty, shape (3, 3), SPD, [s^4/m^2]; overrides the
                 constructor's. Without either, the mean-effort rule of the class docstring.
 
