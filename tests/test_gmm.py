@@ -541,6 +541,7 @@ def test_default_R_is_the_mean_effort_rule(policy, demos):
     mean_energy = np.mean(velocities**2, axis=0) + 1e-4
     # The off-diagonal zeros are exact on both sides; the diagonal is >= 0.1 / max energy.
     np.testing.assert_allclose(policy.R, np.diag(0.1 / mean_energy), rtol=1e-12, atol=0)
+    # energy >= lambda_E = 1e-4 on every axis: relative alone is safe.
     np.testing.assert_allclose(policy(demos[0][0][0]).energy, mean_energy, rtol=1e-12)
 
 
