@@ -1,8 +1,9 @@
 """The physics loop: the policy drives the simulated WAM through the impedance controller.
 
-Per tick (1 kHz by default): play the human hand back, query the policy with it, compute the
-arm's state with Pinocchio, the torques with the controller, apply them and any perturbation
-force in MuJoCo, and ``mj_step``. Every tick is logged into a :class:`TickLog`.
+Per tick (1 kHz by default): play the human hand back, query the policy with what it reads of
+the hand, compute the arm's state with Pinocchio, shape the gains (optionally), the torques
+with the controller, apply them and any perturbation force in MuJoCo, and ``mj_step``. Every
+tick is logged into a :class:`TickLog` allocated once before the loop.
 """
 
 from __future__ import annotations
@@ -15,8 +16,10 @@ import mujoco
 import numpy as np
 
 from wam_mic.control.impedance import ControllerConfig, ControlMode, ImpedanceController
+from wam_mic.errors import InputError
 from wam_mic.policy.command import ImpedanceCommand
 from wam_mic.robot.wam import WamModel
+from wam_mic.safety.passivity import GainShaper
 from wam_mic.sim.log import TickLog
 from wam_mic.sim.playback import ForcePulse, HandPlayback, pulse_forces
 from wam_mic.sim.scene import Scene, SceneConfig, build_scene
@@ -88,12 +91,15 @@ def simulate_wam(
     perturbations: Sequence[ForcePulse] = (),
     progress: Callable[[float], None] | None = None,
     monitor=None,
+    tracked: np.ndarray | None = None,
+    shaper: GainShaper | None = None,
 ) -> TickLog:
     """Run the policy on the WAM in MuJoCo for ``duration`` [s] (the hand's by default).
 
     The arm starts at rest where the policy first asks it to be: inverse kinematics puts the
     flange at the first command's ``x_des`` with the orientation of the ``home`` keyframe,
-    which the controller then holds; the bag hangs between the flange and the hand.
+    which the controller then holds; the bag hangs between the flange and the hand. The
+    policy is called once per tick, in tick order (that first command is tick 0's).
 
     Args:
         policy: maps a hand position (3,) [m] to an :class:`ImpedanceCommand`.
@@ -107,6 +113,14 @@ def simulate_wam(
         monitor: watches the run as it goes, e.g. :class:`wam_mic.review.live.LiveStream`:
             ``monitor.start(scene, data)`` after the reset, then every ``monitor.period``
             simulated seconds ``monitor.sample(t, scene, data, state, command, hand)``.
+        tracked: what the policy reads of the hand at each tick, shape (N, 3) [m] for the N
+            ticks of the run (a tracker's output, NaN where it lost the hand); by default the
+            hand itself. The scene's hand, and the log's, follow the hand.
+        shaper: filters and energy-bounds the gains tick by tick, given the EE state (see
+            :mod:`wam_mic.safety`); the controller and the log get the gains applied.
+
+    Raises:
+        InputError: ``tracked`` is not of shape (N, 3).
     """
     scene = scene or build_scene(SceneConfig())
     robot = robot or WamModel(scene.config.wam_xml)
@@ -118,7 +132,11 @@ def simulate_wam(
     time = np.arange(round(duration / dt) + 1) * dt
     n_ticks = len(time)
 
-    first = policy(hand(0.0))
+    hand_positions = hand(time)
+    inputs = hand_positions if tracked is None else np.asarray(tracked, dtype=float)
+    if inputs.shape != (n_ticks, 3):
+        raise InputError(f"tracked: expected shape ({n_ticks}, 3), got {inputs.shape}")
+    first = policy(inputs[0])
     q0, R_ref = start_at(scene, data, robot, first.x_des)
     controller = arm_controller(
         scene,
@@ -134,7 +152,6 @@ def simulate_wam(
     # with no pulses the loop never calls it.
     pushed = np.any(f_ext != 0.0, axis=1)
     set_force = pushed | np.r_[False, pushed[:-1]]
-    hand_positions = hand(time)
     # The log, allocated once and filled in place.
     log_q, log_qd, log_tau = (np.empty((n_ticks, 7)) for _ in range(3))
     log_x, log_xd, log_u = (np.empty((n_ticks, 3)) for _ in range(3))
@@ -165,8 +182,10 @@ def simulate_wam(
         qd = scene.joint_velocities(data)
         p_hand = hand_positions[n]
         scene.set_hand(data, p_hand, pose_human=False)  # the body is visual: posed on replay
-        command = policy(p_hand)
+        command = policy(inputs[n]) if n else first
         state = robot.state(q, qd)
+        if shaper is not None:
+            command = shaper(command, state.x, state.xd)
         out = controller.torques(q, qd, state, command)
         scene.set_torques(data, out.tau)
         if set_force[n]:
