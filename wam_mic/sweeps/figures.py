@@ -106,15 +106,13 @@ def line_figure(
     rows, metric_columns: list[str], x: PlotAxis, categorical: list[PlotAxis]
 ) -> Figure:
     """Each of ``metric_columns`` against ``x`` (a panel each), a line per combination."""
-    figure = _figure(3.6 * len(metric_columns) + 0.6, 3.4)
+    figure = _figure(3.6 * len(metric_columns) + (2.6 if categorical else 0.6), 3.4)
     panels = figure.subplots(1, len(metric_columns), squeeze=False)[0]
     combinations = _combinations(rows, categorical)
     first = [c[0] for c in combinations] if categorical else [None]
     colours = {value: f"C{i % 10}" for i, value in enumerate(dict.fromkeys(map(_key, first)))}
-    rest = {
-        c[1:]: _STYLES[i % len(_STYLES)]
-        for i, c in enumerate(dict.fromkeys(c[1:] for c in combinations))
-    }
+    others = dict.fromkeys(c[1:] for c in combinations)  # the other axes' values: a style
+    styles = {key: _STYLES[i % len(_STYLES)] for i, key in enumerate(others)}
     for panel, column in zip(panels, metric_columns, strict=True):
         for combination in combinations:
             chosen = [r for r in rows if tuple(r.get(a.column) for a in categorical) == combination]
@@ -126,7 +124,7 @@ def line_figure(
                 marker="o",
                 markersize=3,
                 color=colours[_key(combination[0]) if categorical else None],
-                linestyle=rest[combination[1:]],
+                linestyle=styles[combination[1:]],
                 label=_label(categorical, combination),
             )
         panel.set_xlabel(x.column)
@@ -135,7 +133,8 @@ def line_figure(
             panel.set_xscale("log")
         panel.grid(alpha=0.3)
     if categorical:
-        panels[0].legend(fontsize=6)
+        handles, labels = panels[0].get_legend_handles_labels()
+        figure.legend(handles, labels, loc="outside right upper", fontsize=6)
     return figure
 
 
@@ -164,8 +163,12 @@ def heatmap_figure(rows, column: str, xy: tuple[PlotAxis, PlotAxis], categorical
         if categorical:
             panel.set_title(_label(categorical, combination), fontsize=7)
         if grid.size <= 144:
+            middle = (
+                np.nanmean([np.nanmin(grid), np.nanmax(grid)]) if np.isfinite(grid).any() else 0
+            )
             for (j, i), value in np.ndenumerate(grid):
-                panel.text(i, j, f"{value:.3g}", ha="center", va="center", fontsize=6, color="w")
+                colour = "k" if value > middle else "w"  # readable on viridis' yellow and blue
+                panel.text(i, j, f"{value:.3g}", ha="center", va="center", fontsize=6, color=colour)
         figure.colorbar(image, ax=panel)
     figure.suptitle(column, fontsize=9)
     return figure
