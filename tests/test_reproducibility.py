@@ -35,7 +35,7 @@ def test_same_seed_same_summary_other_seed_other_result():
     np.testing.assert_array_equal(a.log.x, b.log.x)
     c = run(scenario, seed=8)
     assert a.summary["stochastic"] is True and c.summary["seed"] == 8
-    assert np.max(np.abs(a.log.hand - c.log.hand)) > 1e-3  # the tracker's noise differs
+    assert np.max(np.abs(a.log.x - c.log.x)) > 1e-4  # the tracker noise moved the robot
     assert a.summary["gains"] != c.summary["gains"]
 
 

@@ -39,13 +39,21 @@ def tracking(log: TickLog, reference: Demonstration) -> dict:
     return out
 
 
+PEAK_RTOL = 1e-9
+"""Relative tolerance within which a stiffness counts as its peak (for the peak's time)."""
+
+
 def gain_peaks(log: TickLog) -> dict:
     """Largest stiffness and damping per axis (the diagonals of K_P, K_V) and when they occur."""
     k_P = np.diagonal(log.command.K_P, axis1=1, axis2=2)
     k_V = np.diagonal(log.command.K_V, axis1=1, axis2=2)
+    peak = k_P.max(axis=0)
+    # The first tick within PEAK_RTOL of the peak: where the stiffness plateaus (the GMM's
+    # carry holds its maximum to 1e-11 over 1.7 s) an argmax would pick a tick by rounding.
+    at_peak = k_P >= peak * (1.0 - PEAK_RTOL)
     return {
-        "max_stiffness": _per_axis(k_P.max(axis=0)),
-        "peak_time_s": _per_axis(log.time[np.argmax(k_P, axis=0)]),
+        "max_stiffness": _per_axis(peak),
+        "peak_time_s": _per_axis(log.time[np.argmax(at_peak, axis=0)]),
         "max_damping": _per_axis(k_V.max(axis=0)),
     }
 

@@ -11,6 +11,7 @@ import time as _time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -28,6 +29,9 @@ from wam_mic.sensing import Outlier, Tracker, Window
 from wam_mic.sim.log import TickLog
 from wam_mic.sim.playback import ForcePulse, HandPlayback
 from wam_mic.sim.pointmass import simulate_pointmass
+
+if TYPE_CHECKING:
+    from wam_mic.sim.scene import Scene
 
 Progress = Callable[[float], None]
 """Called with the fraction of the run done, in [0, 1]."""
@@ -60,6 +64,9 @@ class RunResult:
     """The uncertainty probe points p1, p2, ... (K, 3), [m]."""
     summary: dict
     """The content of ``summary.json``."""
+    scene: Scene | None = None
+    """The MuJoCo scene the WAM ran in (``None`` for the unit mass): what a review replays
+    the log in, without building its own."""
     unperturbed: TickLog | None = None
     """The same run without its perturbations (``None`` if it has none): the reference of
     each pulse's deviation and recovery."""
@@ -330,9 +337,7 @@ def run(
     else:
         summary["limits"] = metrics.ee_peaks(log)
     summary["status"], summary["status_reasons"] = metrics.status(summary)
-    return RunResult(
-        scenario, log, reference, demos, policy, points, summary, unperturbed=unperturbed
-    )
+    return RunResult(scenario, log, reference, demos, policy, points, summary, scene, unperturbed)
 
 
 def _check_fits(scenario: Scenario, duration: float, dt: float, max_ticks: int | None) -> None:

@@ -155,14 +155,9 @@ def logged_ticks(log: TickLog, rate: float = DEFAULT_RATE) -> np.ndarray:
 
 
 def run_scene(result: RunResult) -> Scene | None:
-    """The run's MuJoCo :class:`~wam_mic.sim.scene.Scene`, rebuilt as the runner built it, or
-    ``None`` for a unit-mass run (no robot)."""
-    if result.log.q is None:
-        return None
-    from wam_mic.experiments.run import scene_config
-    from wam_mic.sim.scene import build_scene
-
-    return build_scene(scene_config(result.scenario))
+    """The run's MuJoCo :class:`~wam_mic.sim.scene.Scene` (the one it ran in), or ``None``
+    for a unit-mass run (no robot)."""
+    return result.scene
 
 
 def _eye(result: RunResult, scene: Scene | None) -> tuple[np.ndarray, np.ndarray]:

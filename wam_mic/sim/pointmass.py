@@ -56,7 +56,8 @@ def simulate_pointmass(
     dt = positive_scalar(dt, "dt")
     duration = hand.duration if duration is None else positive_scalar(duration, "duration")
     time = np.arange(round(duration / dt) + 1) * dt
-    inputs = hand(time) if tracked is None else np.asarray(tracked, dtype=float)
+    true_hand = hand(time)
+    inputs = true_hand if tracked is None else np.asarray(tracked, dtype=float)
     if inputs.shape != (len(time), 3):
         raise InputError(f"tracked: expected shape ({len(time)}, 3), got {inputs.shape}")
     parts = [policy(inputs[i : i + chunk]) for i in range(0, len(time), chunk)]
@@ -82,7 +83,7 @@ def simulate_pointmass(
             xd[n + 1] = xd[n] + dt * a
     if progress is not None:
         progress(1.0)
-    return TickLog(time=time, hand=inputs, x=x, xd=xd, command=command, u=u, f_ext=f_ext)
+    return TickLog(time=time, hand=true_hand, x=x, xd=xd, command=command, u=u, f_ext=f_ext)
 
 
 def _state(value, field: str) -> np.ndarray:
