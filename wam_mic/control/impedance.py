@@ -22,12 +22,13 @@ and ``M^-1 J^T`` come from :func:`wam_mic.robot.operational_space`, the one plac
 computed (Cholesky, damped by ``singular_damping``).
 
 A tick runs at 1 kHz on 3- to 7-element arrays, where NumPy's per-call overhead (a few
-hundred ns) outweighs the arithmetic, so the code keeps the calls few: each quantity is
-computed once, the 7x7 projector ``N^T`` is applied as ``J^T Lambda (M^-1 J^T)^T tau_0``
-rather than formed, and the checks are two, each one call: the command's finiteness (a
-policy may send anything) and the torques' bounds (which also catches a non-finite or
-overflowing state). Whatever it is fed, the controller returns finite torques within the
-limits.
+hundred ns) outweighs the arithmetic, so the code keeps the calls few and cheap: each
+quantity is computed once, the 7x7 projector ``N^T`` is applied as
+``J^T Lambda (M^-1 J^T)^T tau_0`` rather than formed, products are ``A.dot(b)`` (the same
+BLAS call as ``A @ b``, at half its overhead), and the checks are two, each one call: the
+command's finiteness (a policy may send anything) and the torques' bounds (which also
+catches a non-finite or overflowing state). Whatever it is fed, the controller returns
+finite torques within the limits.
 """
 
 from __future__ import annotations
@@ -114,7 +115,7 @@ class ControlOutput:
 def rotation_error(R_ref: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Rotation vector of ``R_ref R^T``, shape (3,), [rad], in the frame of both rotations'
     columns: the rotation that takes ``R`` to ``R_ref`` (log map, robust near 0 and pi)."""
-    E = R_ref @ R.T
+    E = R_ref.dot(R.T)
     # Python floats: a 3x3 log map costs less in scalars than in NumPy calls.
     (e00, e01, e02), (e10, e11, e12), (e20, e21, e22) = E.tolist()
     cos = min(max(0.5 * (e00 + e11 + e22 - 1.0), -1.0), 1.0)
@@ -199,7 +200,7 @@ class ImpedanceController:
             # product makes it non-finite (NaN * 0 and inf * 0 are NaN); a finite command large
             # enough to overflow it (entries beyond 1e154) falls back too, as its torques would.
             if not math.isfinite(
-                np.vdot(command.K_P, command.K_V) + command.x_des @ command.xd_des
+                np.vdot(command.K_P, command.K_V) + command.x_des.dot(command.xd_des)
             ):
                 return self._fallback(state)
             try:
@@ -210,22 +211,22 @@ class ImpedanceController:
     def _torques(self, q, qd, state: ArmState, command: ImpedanceCommand) -> ControlOutput:
         c = self.config
         J = state.J
-        u = command.K_P @ (command.x_des - state.x) + command.K_V @ (command.xd_des - state.xd)
+        u = command.K_P.dot(command.x_des - state.x) + command.K_V.dot(command.xd_des - state.xd)
         Lambda, M_inv_JT = operational_space(J, state.M, c.singular_damping)
-        omega = J[3:] @ qd
+        omega = J[3:].dot(qd)
         e_rot = rotation_error(self.R_ref, state.R)
         tau_0 = self._posture_torque(q, qd)
 
         if c.mode is ControlMode.UNIT_MASS:
             a = np.concatenate([u, c.K_rot * e_rot - c.D_rot * omega])
-            wrench = Lambda @ (a - state.Jdot_qd) + self._payload
+            wrench = Lambda.dot(a - state.Jdot_qd) + self._payload
             bias = state.h + self.joint_damping * qd
         else:
             wrench = np.concatenate([u, c.K_rot * e_rot - c.D_rot * omega]) + self._payload
             bias = state.g
         # N^T tau_0 = tau_0 - J^T Jbar^T tau_0: the posture torque in the dynamically consistent
         # null space, Jbar^T = Lambda (M^-1 J^T)^T; applied, not formed as a 7x7 matrix.
-        tau = J.T @ (wrench - Lambda @ (M_inv_JT.T @ tau_0)) + bias + tau_0
+        tau = J.T.dot(wrench - Lambda.dot(M_inv_JT.T.dot(tau_0))) + bias + tau_0
         # One test for the common tick: within the limits, hence finite (NaN compares False).
         if (np.abs(tau) <= self.tau_max).all():
             return ControlOutput(tau=tau, u=u, wrench=wrench, saturated=False, fallback=False)

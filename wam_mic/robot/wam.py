@@ -171,7 +171,7 @@ def operational_space(J: np.ndarray, M: np.ndarray, damping: float = 0.0) -> Ope
         )
     U_inv, _ = lapack.dtrtri(U)
     return OperationalSpace(
-        Lambda=U_inv @ U_inv.T, M_inv_JT=blas.dtrsm(1.0, L, A, lower=1, trans_a=1)
+        Lambda=U_inv.dot(U_inv.T), M_inv_JT=blas.dtrsm(1.0, L, A, lower=1, trans_a=1)
     )
 
 
@@ -271,7 +271,7 @@ class WamModel:
         g = pin.computeGeneralizedGravity(model, data, q)
         return RobotState(
             x=_read_only(placement.translation - self.shoulder_offset),
-            xd=_read_only(J[:3] @ qd),
+            xd=_read_only(J[:3].dot(qd)),
             # rotation and vector view the temporary placement and motion: copied.
             R=_read_only(placement.rotation.copy()),
             J=_read_only(J),
