@@ -266,7 +266,7 @@ class WamModel:
         J = pin.getFrameJacobian(model, data, ee, pin.LOCAL_WORLD_ALIGNED)
         M = pin.crba(model, data, q)
         h = pin.rnea(model, data, q, qd, self._zero)
-        # rnea overwrote the kinematics' accelerations with those at qdd = 0 too.
+        # From forwardKinematics' accelerations at qdd = 0 (rnea leaves data.a as it is).
         Jdot_qd = pin.getFrameClassicalAcceleration(model, data, ee, pin.LOCAL_WORLD_ALIGNED)
         g = pin.computeGeneralizedGravity(model, data, q)
         return RobotState(
