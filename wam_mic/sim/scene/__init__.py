@@ -1,0 +1,30 @@
+"""The bag-carrying scene: the WAM on a pedestal, a table, a two-handled bag and the human.
+
+Rooms: ``config`` (:class:`SceneConfig`, what is built), ``build`` (:func:`build_scene` and
+the :class:`Scene` handle the loop uses), ``props`` (floor, lights, cameras, pedestal, table,
+bag, the human's hand) and ``human`` (the rest of the human, visual only, posed on replay).
+"""
+
+import os
+
+# dm_control picks its OpenGL backend at import and warns when GLFW finds no display; on a
+# headless machine EGL is the backend that works, so choose it before the import.
+if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+    os.environ["MUJOCO_GL"] = "egl"
+
+from wam_mic.sim.scene.build import N_JOINTS, Scene, build_scene
+from wam_mic.sim.scene.config import SHOULDER_OFFSET, SceneConfig
+from wam_mic.sim.scene.human import human_description_dir
+from wam_mic.sim.scene.props import BAG, HAND, TABLE_TOP
+
+__all__ = [
+    "BAG",
+    "HAND",
+    "N_JOINTS",
+    "SHOULDER_OFFSET",
+    "TABLE_TOP",
+    "Scene",
+    "SceneConfig",
+    "build_scene",
+    "human_description_dir",
+]

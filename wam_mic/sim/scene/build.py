@@ -1,0 +1,382 @@
+"""The compiled scene: :class:`Scene`, the handle the loop uses, and :func:`build_scene`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from dm_control import mjcf
+
+from wam_mic.assets import wam_xml_path
+from wam_mic.errors import InputError
+from wam_mic.sim.scene.config import SceneConfig
+from wam_mic.sim.scene.human import HumanRig, RigSpec, add_human, human_description_dir
+from wam_mic.sim.scene.props import (
+    BAG,
+    HAND,
+    TABLE_TOP,
+    add_bag,
+    add_cameras,
+    add_environment,
+    add_hand,
+    add_pedestal,
+    add_table,
+)
+
+N_JOINTS = 7
+"""Joints of the WAM: ``joint1`` .. ``joint7``, driven by ``motor1`` .. ``motor7``."""
+
+CAMERAS = ("side", "front", "ee")
+"""Names of the review cameras: a wide side view, a front-left view, and one tracking the EE."""
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    """The compiled bag-carrying scene, with every index the 1 kHz loop needs resolved once.
+
+    Frames: ``task_frame_origin`` is the WAM's DH frame 0 (its shoulder) in world coordinates;
+    the task frame's axes are the world's, so ``p_world = task_frame_origin + p_task``. Every
+    position a method takes or returns is in the task frame [m]. Methods read and write a
+    :class:`mujoco.MjData` of :attr:`model` and never look names up.
+    """
+
+    config: SceneConfig
+    model: mujoco.MjModel
+    """The compiled model."""
+    mjcf_root: mjcf.RootElement
+    """The composed MJCF, for callers that extend the scene and recompile."""
+    task_frame_origin: np.ndarray
+    """shape (3,), [m]: the task frame's origin in the world frame (rotation is identity)."""
+    home_qpos: np.ndarray
+    """shape (7,), [rad]: the WAM's ``home`` keyframe."""
+    qpos_adr: np.ndarray
+    """shape (7,): addresses in ``qpos`` of joint1..joint7."""
+    dof_adr: np.ndarray
+    """shape (7,): addresses in ``qvel``/``qfrc_*`` of joint1..joint7."""
+    actuator_ids: np.ndarray
+    """shape (7,): ids of motor1..motor7 (indices into ``ctrl``)."""
+    ctrl_range: np.ndarray
+    """shape (7, 2), [N m]: torque limits of motor1..motor7."""
+    ee_site_id: int
+    ee_body_id: int
+    """The body that carries ``ee_site`` (link7): target of :meth:`apply_ee_force`."""
+    hand_mocap_id: int
+    """Index into ``mocap_pos``/``mocap_quat`` of the human's hand."""
+    hand_body_id: int
+    hand_site_id: int
+    """The grip point of the hand, held to the bag's human handle."""
+    bag_body_id: int
+    bag_qpos_adr: int
+    """Address in ``qpos`` of the bag's free joint (position (3,), then quaternion (4,))."""
+    bag_dof_adr: int
+    robot_handle_site_id: int
+    human_handle_site_id: int
+    table_top_geom_id: int
+    _wam_prefix: str
+    _human: HumanRig | None = field(repr=False)
+
+    @property
+    def bag_mass(self) -> float:
+        """Mass [kg] of the bag, for a controller's load compensation."""
+        return float(self.model.body_mass[self.bag_body_id])
+
+    @property
+    def table_top_height(self) -> float:
+        """Height [m] of the table's top surface above the floor (world z)."""
+        return self.config.table_top_height
+
+    def wam_name(self, name: str) -> str:
+        """The full name in :attr:`model` of the WAM element ``name`` (``"joint1"``, ...)."""
+        return self._wam_prefix + name
+
+    def wam_id(self, obj: mujoco.mjtObj, name: str) -> int:
+        """Id in :attr:`model` of the WAM element ``name`` of type ``obj`` (not for the hot path).
+
+        Raises:
+            InputError: the WAM has no such element.
+        """
+        index = mujoco.mj_name2id(self.model, obj, self.wam_name(name))
+        if index < 0:
+            raise InputError(f"name: the WAM has no {obj.name[6:].lower()} {name!r}")
+        return index
+
+    def reset(self, data: mujoco.MjData, qpos: np.ndarray | None = None) -> None:
+        """Reset ``data``: the WAM at rest holding the bag, the hand at the bag's other handle.
+
+        Args:
+            data: the data to reset (of :attr:`model`).
+            qpos: joint positions of the WAM, shape (7,) [rad]; ``None`` is the ``home``
+                keyframe.
+
+        The bag hangs level, its handle axis along +x1, so the hand sits ``handle_span`` in
+        front of the EE. Velocities, controls and applied forces are zero; ``mj_forward`` is run.
+
+        Raises:
+            InputError: ``qpos`` is not 7 finite numbers.
+        """
+        if qpos is None:
+            qpos = self.home_qpos
+        else:
+            qpos = np.asarray(qpos, dtype=float)
+            if qpos.shape != (N_JOINTS,) or not np.all(np.isfinite(qpos)):
+                raise InputError(f"qpos: expected {N_JOINTS} finite joint positions, got {qpos}")
+        mujoco.mj_resetData(self.model, data)
+        data.qpos[self.qpos_adr] = qpos
+        mujoco.mj_kinematics(self.model, data)
+        p_world_ee = data.site_xpos[self.ee_site_id].copy()
+        p_world_hand = p_world_ee + np.array([self.config.handle_span, 0.0, 0.0])
+        bag = self.bag_qpos_adr
+        data.qpos[bag : bag + 3] = 0.5 * (p_world_ee + p_world_hand)
+        data.qpos[bag + 3 : bag + 7] = (1.0, 0.0, 0.0, 0.0)
+        self.set_hand(data, p_world_hand - self.task_frame_origin)
+        mujoco.mj_forward(self.model, data)
+
+    def set_hand(self, data: mujoco.MjData, p_task: np.ndarray, *, pose_human: bool = True) -> None:
+        """Move the human's hand (the bag's human handle) to ``p_task``, shape (3,) [m].
+
+        Writes the hand's mocap position and, with ``pose_human`` and the human body in the
+        scene, poses that body around the hand (visual only). Meant for every tick: no checks.
+        The hand alone costs ~2 us; posing the body ~25 us, about one ``mj_step``, so a loop
+        that only renders now and then may pass ``pose_human`` only on the ticks it renders.
+        """
+        p_world = self.task_frame_origin + p_task
+        data.mocap_pos[self.hand_mocap_id] = p_world
+        if pose_human and self._human is not None:
+            self._human.pose(data, p_world)
+
+    def hand_position(self, data: mujoco.MjData) -> np.ndarray:
+        """Commanded position of the hand, shape (3,) [m], task frame."""
+        return data.mocap_pos[self.hand_mocap_id] - self.task_frame_origin
+
+    def ee_position(self, data: mujoco.MjData) -> np.ndarray:
+        """Position of ``ee_site`` (the tool flange), shape (3,) [m], task frame.
+
+        From the kinematics of the last ``mj_forward``/``mj_step`` (after ``mj_step``, those
+        of the state before the step).
+        """
+        return data.site_xpos[self.ee_site_id] - self.task_frame_origin
+
+    def bag_position(self, data: mujoco.MjData) -> np.ndarray:
+        """Position of the bag's frame (midway between its grip points), shape (3,) [m], task
+        frame, from the last kinematics."""
+        return data.xpos[self.bag_body_id] - self.task_frame_origin
+
+    def handle_positions(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """Robot and human grip points of the bag, each shape (3,) [m], task frame."""
+        origin = self.task_frame_origin
+        return (
+            data.site_xpos[self.robot_handle_site_id] - origin,
+            data.site_xpos[self.human_handle_site_id] - origin,
+        )
+
+    def joint_positions(self, data: mujoco.MjData) -> np.ndarray:
+        """Positions of joint1..joint7, shape (7,) [rad] (a copy)."""
+        return data.qpos[self.qpos_adr]
+
+    def joint_velocities(self, data: mujoco.MjData) -> np.ndarray:
+        """Velocities of joint1..joint7, shape (7,) [rad/s] (a copy)."""
+        return data.qvel[self.dof_adr]
+
+    def set_torques(self, data: mujoco.MjData, tau: np.ndarray) -> None:
+        """Command motor torques ``tau``, shape (7,) [N m]; MuJoCo clips them to ``ctrl_range``."""
+        data.ctrl[self.actuator_ids] = tau
+
+    def apply_ee_force(self, data: mujoco.MjData, f_task: np.ndarray) -> None:
+        """Apply the force ``f_task``, shape (3,) [N] in task-frame axes, at ``ee_site``.
+
+        Sets (does not add to) ``xfrc_applied`` of the EE body, which MuJoCo applies at the
+        body's centre of mass; the torque ``(p_site - p_com) x f`` moves the line of action to
+        the site. It acts from the next ``mj_step`` until changed: pass zeros to remove it.
+        Uses the kinematics of the last step, whose lever arm differs from the current one by
+        the motion of one step.
+        """
+        site, com = data.site_xpos[self.ee_site_id], data.xipos[self.ee_body_id]
+        lx, ly, lz = site[0] - com[0], site[1] - com[1], site[2] - com[2]
+        fx, fy, fz = f_task[0], f_task[1], f_task[2]
+        # The cross product written out: np.cross costs ten times the rest of this method.
+        data.xfrc_applied[self.ee_body_id] = (
+            fx,
+            fy,
+            fz,
+            ly * fz - lz * fy,
+            lz * fx - lx * fz,
+            lx * fy - ly * fx,
+        )
+
+    def warnings(self, data: mujoco.MjData) -> dict[str, int]:
+        """MuJoCo's warnings raised so far in ``data``: name -> count, only those raised."""
+        return {
+            mujoco.mjtWarning(i).name: int(data.warning[i].number)
+            for i in range(mujoco.mjtWarning.mjNWARNING)
+            if data.warning[i].number > 0
+        }
+
+
+def build_scene(config: SceneConfig | None = None) -> Scene:
+    """Compose and compile the bag-carrying scene.
+
+    Composition: the robot's own MJCF file is attached with ``dm_control.mjcf`` to a site on
+    top of a pedestal, and every prop (floor, lights, table, bag, hand, human, cameras) is added
+    element by element; no scene file is read.
+
+    Coupling: the bag is a rigid free body. Its robot handle is held to the WAM's ``ee_site``
+    and its human handle to the hand's grip site by two site-based ``connect`` equalities (ball
+    joints: position only, the bag turns freely about either grip), soft as set by
+    ``coupling_solref`` and ``coupling_solimp``. Together they fix the EE-to-hand distance to
+    ``handle_span`` and leave the bag one swing, about the line through its grips, along which
+    it hangs under gravity. For the robot this means: the bag's weight loads the EE (half of it
+    at rest, the centre of mass lying midway between the grips; compensate it with
+    :attr:`Scene.bag_mass`), and so does any pull or push of the human along the bag, while
+    sideways motions of the hand only turn the bag. The bag never collides with the robot.
+
+    Args:
+        config: what to build; ``None`` takes the defaults of :class:`SceneConfig`.
+
+    Returns:
+        The scene; its :attr:`Scene.model` has a keyframe ``home`` equal to
+        :meth:`Scene.reset`.
+
+    Raises:
+        FileNotFoundError: the WAM's MJCF file or example-robot-data's human model is missing.
+        InputError: the WAM's MJCF lacks one of the names this module relies on.
+    """
+    config = config or SceneConfig()
+    wam_path = Path(config.wam_xml) if config.wam_xml is not None else wam_xml_path()
+    wam = mjcf.from_path(str(wam_path))
+    home_qpos = _home_qpos(wam)
+    # The WAM's keyframe covers its 7 joints only; the scene's own "home" replaces it.
+    for key in list(wam.keyframe.key):
+        key.remove()
+
+    root = mjcf.RootElement(model="wam_bag_carrying")
+    root.option.timestep = config.timestep
+    root.option.integrator = wam.option.integrator or "implicitfast"
+    root.compiler.angle = "radian"
+    add_environment(root, config)
+
+    mount = add_pedestal(root, config)
+    mount.attach(wam)
+
+    add_table(root, config)
+    add_bag(root, config)
+    human_dir = human_description_dir()
+    hand = add_hand(root, human_dir)
+    rig_spec = add_human(root, human_dir) if config.human else None
+
+    root.equality.add(
+        "connect",
+        name="robot_grip",
+        site1=wam.find("site", "ee_site"),
+        site2=root.find("site", "robot_handle"),
+        solref=list(config.coupling_solref),
+        solimp=list(config.coupling_solimp),
+    )
+    root.equality.add(
+        "connect",
+        name="human_grip",
+        site1=hand.find("site", "hand_grip"),
+        site2=root.find("site", "human_handle"),
+        active="true" if config.human_holds_bag else "false",
+        solref=list(config.coupling_solref),
+        solimp=list(config.coupling_solimp),
+    )
+    add_cameras(root, config, wam)
+    root.keyframe.add("key", name="home")
+
+    model = mujoco.MjModel.from_xml_string(root.to_xml_string(), assets=root.get_assets())
+    scene = _resolve(model, root, config, wam, home_qpos, rig_spec)
+
+    # Fill the "home" keyframe with the state reset() produces, so viewers start there too.
+    data = mujoco.MjData(model)
+    scene.reset(data)
+    key = root.keyframe.key[0]
+    key.qpos, key.mpos, key.mquat = data.qpos, data.mocap_pos.ravel(), data.mocap_quat.ravel()
+    model.key_qpos[0], model.key_mpos[0], model.key_mquat[0] = key.qpos, key.mpos, key.mquat
+    return scene
+
+
+def _home_qpos(wam: mjcf.RootElement) -> np.ndarray:
+    """The ``home`` keyframe of the WAM's MJCF, shape (7,) [rad], ordered joint1..joint7."""
+    key = wam.find("key", "home")
+    if key is None or key.qpos is None:
+        raise InputError("wam_xml: the WAM's MJCF has no keyframe 'home' with qpos")
+    joints = [j.name for j in wam.find_all("joint")]
+    expected = [f"joint{i}" for i in range(1, N_JOINTS + 1)]
+    if sorted(joints) != sorted(expected):
+        raise InputError(f"wam_xml: expected joints {expected}, found {joints}")
+    qpos = np.asarray(key.qpos, dtype=float)
+    return np.array([qpos[joints.index(name)] for name in expected])
+
+
+def _resolve(
+    model: mujoco.MjModel,
+    root: mjcf.RootElement,
+    config: SceneConfig,
+    wam: mjcf.RootElement,
+    home_qpos: np.ndarray,
+    rig_spec: RigSpec | None,
+) -> Scene:
+    """Look every name up once and build the :class:`Scene`."""
+    prefix = wam.namescope.name + "/"
+
+    def index(obj: mujoco.mjtObj, name: str) -> int:
+        found = mujoco.mj_name2id(model, obj, name)
+        if found < 0:
+            raise InputError(f"wam_xml: the scene has no {obj.name[6:].lower()} {name!r}")
+        return found
+
+    joints = [index(mujoco.mjtObj.mjOBJ_JOINT, f"{prefix}joint{i}") for i in range(1, 8)]
+    actuators = [index(mujoco.mjtObj.mjOBJ_ACTUATOR, f"{prefix}motor{i}") for i in range(1, 8)]
+    ee_site = index(mujoco.mjtObj.mjOBJ_SITE, prefix + "ee_site")
+    shoulder_site = index(mujoco.mjtObj.mjOBJ_SITE, prefix + "shoulder_site")
+    hand_body = index(mujoco.mjtObj.mjOBJ_BODY, HAND)
+    bag_body = index(mujoco.mjtObj.mjOBJ_BODY, BAG)
+    bag_joint = index(mujoco.mjtObj.mjOBJ_JOINT, BAG)
+
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    origin = data.site_xpos[shoulder_site].copy()
+    if not np.allclose(data.site_xmat[shoulder_site], np.eye(3).ravel(), atol=1e-9):
+        raise InputError("wam_xml: shoulder_site is rotated relative to the world")
+
+    human = None
+    if rig_spec is not None:
+        mocap = {
+            name: int(model.body_mocapid[index(mujoco.mjtObj.mjOBJ_BODY, name)])
+            for name in ("human_legs", "human_torso", "human_upperarm", "human_forearm")
+        }
+        human = HumanRig(rig_spec, mocap, int(model.body_mocapid[hand_body]), config.human_standoff)
+
+    return Scene(
+        config=config,
+        model=model,
+        mjcf_root=root,
+        task_frame_origin=_frozen(origin),
+        home_qpos=_frozen(home_qpos),
+        qpos_adr=_frozen(model.jnt_qposadr[joints]),
+        dof_adr=_frozen(model.jnt_dofadr[joints]),
+        actuator_ids=_frozen(np.array(actuators)),
+        ctrl_range=_frozen(model.actuator_ctrlrange[actuators]),
+        ee_site_id=ee_site,
+        ee_body_id=int(model.site_bodyid[ee_site]),
+        hand_mocap_id=int(model.body_mocapid[hand_body]),
+        hand_body_id=hand_body,
+        hand_site_id=index(mujoco.mjtObj.mjOBJ_SITE, "hand_grip"),
+        bag_body_id=bag_body,
+        bag_qpos_adr=int(model.jnt_qposadr[bag_joint]),
+        bag_dof_adr=int(model.jnt_dofadr[bag_joint]),
+        robot_handle_site_id=index(mujoco.mjtObj.mjOBJ_SITE, "robot_handle"),
+        human_handle_site_id=index(mujoco.mjtObj.mjOBJ_SITE, "human_handle"),
+        table_top_geom_id=index(mujoco.mjtObj.mjOBJ_GEOM, TABLE_TOP),
+        _wam_prefix=prefix,
+        _human=human,
+    )
+
+
+def _frozen(array: np.ndarray) -> np.ndarray:
+    """A read-only copy of ``array``: the indices of a built scene must not change."""
+    copy = np.array(array)
+    copy.setflags(write=False)
+    return copy
