@@ -16,14 +16,15 @@ class TickLog:
     time: np.ndarray
     """Tick times, shape (N,), [s]."""
     hand: np.ndarray
-    """Policy input, the human hand position, shape (N, 3), [m]."""
+    """The human hand position, shape (N, 3), [m]: the policy's input unless a tracker stood
+    between them (then the policy read the tracker's output, NaN where it lost the hand)."""
     x: np.ndarray
     """EE position at the start of each tick, shape (N, 3), [m]."""
     xd: np.ndarray
     """EE linear velocity at the start of each tick, shape (N, 3), [m/s]."""
     command: ImpedanceCommand
-    """The policy's command at each tick (a batch of N): x_des, xd_des, K_P, K_V, variance,
-    energy."""
+    """The command applied at each tick (a batch of N, each field one array): x_des, xd_des,
+    K_P, K_V, variance, energy; the gains after any shaping."""
     u: np.ndarray
     """Impedance command ``K_P (x_des - x) + K_V (xd_des - xd)``, shape (N, 3), [N] per unit
     mass (the commanded acceleration, [m/s^2])."""
