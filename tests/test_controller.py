@@ -11,6 +11,7 @@ from scipy.spatial.transform import Rotation
 
 from wam_mic import ImpedanceCommand
 from wam_mic.control import ControllerConfig, ControlMode, ImpedanceController, rotation_error
+from wam_mic.errors import InputError
 from wam_mic.robot import WamModel, wam_xml_path
 from wam_mic.sim import simulate_pointmass
 from wam_mic.sim.playback import HandPlayback
@@ -235,3 +236,34 @@ def test_a_non_finite_state_gives_finite_torques_within_the_limits(wam, field, b
         out = _controller(wam, mode).torques(q, qd, broken, _command(state.x))
         assert np.all(np.isfinite(out.tau))
         assert np.all(np.abs(out.tau) <= wam.tau_max)
+
+
+def test_the_wam_loop_queries_once_per_tick_and_logs_what_it_applied(wam):
+    """simulate_wam: the policy reads ``tracked`` once per tick in order, the shaper's gains
+    reach the log, the log's hand is the true hand."""
+    from wam_mic.sim.wam import simulate_wam
+
+    hand = HandPlayback.held(wam.ee_position(wam.q_home) + np.array([0.4, 0.0, 0.0]), 0.02)
+    n_ticks = 21  # 0.02 s at the scene's 1 kHz
+    tracked = hand(np.arange(n_ticks) * 1e-3) + 1e-3 * np.arange(n_ticks)[:, None]
+    target = wam.ee_position(wam.q_home)
+    seen, sent = [], []
+
+    def policy(p_hand):
+        seen.append(np.array(p_hand))
+        sent.append(_command(target + 1e-3 * len(seen), k_P=40.0 + len(seen), k_V=9.0))
+        return sent[-1]
+
+    def halve_stiffness(command, x, xd):
+        assert x.shape == xd.shape == (3,)
+        return dataclasses.replace(command, K_P=0.5 * command.K_P)
+
+    log = simulate_wam(policy, hand, robot=wam, tracked=tracked, shaper=halve_stiffness)
+    assert len(log) == n_ticks
+    np.testing.assert_array_equal(np.array(seen), tracked)
+    np.testing.assert_array_equal(log.command.x_des, np.array([c.x_des for c in sent]))
+    np.testing.assert_array_equal(log.command.K_P, 0.5 * np.array([c.K_P for c in sent]))
+    np.testing.assert_array_equal(log.hand, hand(log.time))
+    assert np.all(np.isfinite(log.tau)) and np.all(np.abs(log.tau) <= wam.tau_max)
+    with pytest.raises(InputError, match="tracked: expected shape"):
+        simulate_wam(policy, hand, robot=wam, tracked=tracked[:-1])
