@@ -273,7 +273,8 @@ def test_human_stands_on_the_floor_at_human_size_with_the_arm_to_the_hand(scene,
     assert np.ptp(upper_lengths) < 1e-9 and np.ptp(fore_lengths) < 1e-9
     assert 0.25 < upper_lengths[0] < 0.32 and 0.3 < fore_lengths[0] < 0.4
 
-    # Mesh vertices in the world: the STL scale must give a person, feet on the floor.
+    # Mesh vertices in the world: the STL scale must give a person, the soles on the floor (the
+    # sole height is read from these compiled meshes, so they touch it to float32 rounding).
     mujoco.mj_forward(model, data)
     lowest, highest = np.inf, -np.inf
     for g in np.flatnonzero(model.geom_type == mujoco.mjtGeom.mjGEOM_MESH):
@@ -285,7 +286,7 @@ def test_human_stands_on_the_floor_at_human_size_with_the_arm_to_the_hand(scene,
         ]
         z = data.geom_xpos[g][2] + verts @ data.geom_xmat[g].reshape(3, 3)[2]
         lowest, highest = min(lowest, z.min()), max(highest, z.max())
-    assert abs(lowest) < 0.01
+    assert abs(lowest) < 1e-7
     assert 1.6 < highest < 1.95
 
 

@@ -12,7 +12,13 @@ from dm_control import mjcf
 from wam_mic.assets import wam_xml_path
 from wam_mic.errors import InputError
 from wam_mic.sim.scene.config import SceneConfig
-from wam_mic.sim.scene.human import HumanRig, RigSpec, add_human, human_description_dir
+from wam_mic.sim.scene.human import (
+    HumanModel,
+    HumanRig,
+    RigSpec,
+    add_human,
+    human_description_dir,
+)
 from wam_mic.sim.scene.props import (
     BAG,
     HAND,
@@ -261,9 +267,9 @@ def build_scene(config: SceneConfig | None = None) -> Scene:
 
     add_table(root, config)
     add_bag(root, config)
-    human_dir = human_description_dir()
-    hand = add_hand(root, human_dir)
-    rig_spec = add_human(root, human_dir) if config.human else None
+    human = HumanModel(human_description_dir())
+    hand = add_hand(root, human)
+    rig_spec = add_human(root, human) if config.human else None
 
     root.equality.add(
         "connect",

@@ -1,18 +1,81 @@
-"""The human (visual only): example-robot-data's model as mocap bodies, posed from the hand."""
+"""The human (visual only): example-robot-data's model, compiled by MuJoCo, posed from the hand.
+
+The body is example-robot-data's ``human_description`` (BSD-2-Clause, "original work by Gepetto
+Team members", per its README.md). MuJoCo's compiler reads its URDF and STL meshes
+(:class:`HumanModel`); the scene takes from it four rigid groups of meshes, each a mocap body
+with no mass and no contacts (:func:`add_human`), which :class:`HumanRig` moves with the hand.
+The hand itself is a prop (:func:`wam_mic.sim.scene.props.add_hand`): it holds the bag.
+
+In the URDF's zero pose the human stands with the arms hanging; its frames follow the ISB
+convention (x anterior, y superior, z to the right).
+"""
 
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
+import re
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
+from xml.sax.saxutils import quoteattr
 
 import mujoco
 import numpy as np
 from dm_control import mjcf
 
 from wam_mic.errors import InputError
+
+R_WORLD_HUMAN = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
+"""Rotation world <- ISB for a human facing -x1: anterior -x1, superior +z, right +x2."""
+GRIP = 0.07
+"""Wrist-to-grip distance [m] along the hand (the palm's centre, ~40 % of the hand mesh)."""
+_MEDIAL = 0.06
+"""How far [m] the hand is carried inside (towards the midline of) the right shoulder."""
+_MAX_LEAN = 1.0
+"""Largest forward lean [rad] of the upper body."""
+
+_ROOT = "middle_pelvis"
+"""The URDF's root link; the lumbar joint is at its origin."""
+_PARTS = {
+    "human_legs": (
+        _ROOT,
+        (
+            "middle_pelvis",
+            "left_upperleg",
+            "left_lowerleg",
+            "left_foot",
+            "right_upperleg",
+            "right_lowerleg",
+            "right_foot",
+        ),
+    ),
+    "human_torso": (
+        _ROOT,
+        (
+            "middle_abdomen",
+            "middle_thorax",
+            "middle_head",
+            "left_upperarm",
+            "left_lowerarm",
+            "left_hand",
+        ),
+    ),
+    "human_upperarm": ("right_upperarm", ("right_upperarm",)),
+    "human_forearm": ("right_lowerarm", ("right_lowerarm",)),
+}
+"""Mocap body -> (the link whose frame it is, the links whose meshes it carries)."""
+_MATERIALS = {
+    "middle_pelvis": "trousers",
+    "left_upperleg": "trousers",
+    "left_lowerleg": "trousers",
+    "right_upperleg": "trousers",
+    "right_lowerleg": "trousers",
+    "left_foot": "shoe",
+    "right_foot": "shoe",
+    "middle_head": "skin",
+    "left_hand": "skin",
+}
+"""Material of each link's meshes; the others wear ``clothes``."""
 
 
 def human_description_dir() -> Path:
@@ -35,136 +98,152 @@ def human_description_dir() -> Path:
     raise FileNotFoundError("example-robot-data has no human_description/robots/human.urdf")
 
 
-# In the URDF's zero pose the human stands with the arms hanging; its frames follow the ISB
-# convention (x anterior, y superior, z to the right).
-
-R_WORLD_HUMAN = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
-"""Rotation world <- ISB for a human facing -x1: anterior -x1, superior +z, right +x2."""
-GRIP = 0.07
-"""Wrist-to-grip distance [m] along the hand (the palm's centre, ~40 % of the hand mesh)."""
-_MEDIAL = 0.06
-"""How far [m] the hand is carried inside (towards the midline of) the right shoulder."""
-_MAX_LEAN = 1.0
-"""Largest forward lean [rad] of the upper body."""
-
-_LEGS = (
-    "middle_pelvis",
-    "left_upperleg",
-    "left_lowerleg",
-    "left_foot",
-    "right_upperleg",
-    "right_lowerleg",
-    "right_foot",
-)
-_TORSO = (
-    "middle_abdomen",
-    "middle_thorax",
-    "middle_head",
-    "left_upperarm",
-    "left_lowerarm",
-    "left_hand",
-)
-_MATERIALS = {
-    "middle_pelvis": "trousers",
-    "left_upperleg": "trousers",
-    "left_lowerleg": "trousers",
-    "right_upperleg": "trousers",
-    "right_lowerleg": "trousers",
-    "left_foot": "shoe",
-    "right_foot": "shoe",
-    "middle_head": "skin",
-    "left_hand": "skin",
-}
-
-
 @dataclass(frozen=True)
-class _Visual:
-    mesh: str
-    """File name of the STL in ``meshes/``."""
+class Visual:
+    """One mesh visual of a URDF link, as MuJoCo's URDF parser read it."""
+
+    file: Path
+    """The STL file."""
     scale: tuple[float, float, float]
-    xyz: tuple[float, float, float]
-    rpy: tuple[float, float, float]
+    """Per-axis scale of the STL's vertices (its units are neither mm nor m: ~0.006)."""
+    pos: np.ndarray
+    """shape (3,), [m]: the mesh's origin in the frame it was asked for."""
+    quat: np.ndarray
+    """shape (4,): the mesh's orientation (w, x, y, z) in that frame."""
+
+    @property
+    def asset_name(self) -> str:
+        """Name of the mesh asset: the file's stem and the scale (one asset per pair)."""
+        return f"{self.file.stem}_{'_'.join(f'{s:g}' for s in self.scale)}"
+
+
+class HumanModel:
+    """example-robot-data's human as MuJoCo's compiler reads it, standing in its zero pose.
+
+    Positions and orientations are in the frame of the root link (``middle_pelvis``, ISB axes)
+    in the URDF's zero pose (all joints at 0); :attr:`model` is the compiled
+    :class:`mujoco.MjModel`, whose meshes are the STL files as MuJoCo loads them (scaled, moved
+    to their principal frame, stored in float32).
+
+    Raises:
+        InputError: the URDF has no ``<robot>`` element, or MuJoCo cannot compile it.
+    """
+
+    def __init__(self, human_dir: Path) -> None:
+        urdf = human_dir / "robots" / "human.urdf"
+        # MuJoCo's URDF parser discards visual geoms, fuses the root link into the world and
+        # resolves mesh files as written (ROS package URLs here) unless a <mujoco> element in
+        # the URDF says otherwise; it is added to the text read, the file is left as installed.
+        # The "virtual" links carry joints but no mass, which MuJoCo refuses for moving bodies:
+        # boundmass and boundinertia give them a trace (only the zero pose is read here).
+        compiler = (
+            f"<mujoco><compiler meshdir={quoteattr(str(human_dir / 'meshes'))} "
+            'strippath="true" discardvisual="false" fusestatic="false" '
+            'boundmass="1e-6" boundinertia="1e-9"/></mujoco>'
+        )
+        text, found = re.subn(
+            r"<robot\b[^>]*>", lambda m: m.group(0) + compiler, urdf.read_text(), count=1
+        )
+        if not found:
+            raise InputError(f"{urdf.name}: no <robot> element")
+        self._spec = mujoco.MjSpec.from_string(text)
+        try:
+            self.model = self._spec.compile()
+        except ValueError as exc:
+            raise InputError(f"{urdf.name}: MuJoCo cannot compile it ({exc})") from None
+        self._data = mujoco.MjData(self.model)
+        mujoco.mj_kinematics(self.model, self._data)
+        self._root = self._world_pose(_ROOT)
+
+    def _body(self, link: str) -> int:
+        body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, link)
+        if body < 0:
+            raise InputError(f"human.urdf: no link {link!r}")
+        return body
+
+    def _world_pose(self, link: str) -> tuple[np.ndarray, np.ndarray]:
+        body = self._body(link)
+        return self._data.xpos[body].copy(), self._data.xquat[body].copy()
+
+    def _relative(self, frame, pose) -> tuple[np.ndarray, np.ndarray]:
+        """``pose`` (position, quaternion), both in the statue's world, expressed in ``frame``."""
+        inv_pos, inv_quat = np.empty(3), np.empty(4)
+        mujoco.mju_negPose(inv_pos, inv_quat, *frame)
+        pos, quat = np.empty(3), np.empty(4)
+        mujoco.mju_mulPose(pos, quat, inv_pos, inv_quat, *pose)
+        return pos, quat
+
+    def position(self, link: str) -> np.ndarray:
+        """Origin of ``link`` in the root link's frame, shape (3,) [m]."""
+        return self._relative(self._root, self._world_pose(link))[0]
+
+    def visuals(self, link: str, frame: str) -> tuple[Visual, ...]:
+        """The mesh visuals of ``link``, placed in the frame of link ``frame``."""
+        p_frame_link, q_frame_link = self._relative(self._world_pose(frame), self._world_pose(link))
+        out = []
+        for geom in self._spec.body(link).geoms:
+            if geom.type != mujoco.mjtGeom.mjGEOM_MESH:
+                continue
+            mesh = self._spec.mesh(geom.meshname)
+            pos, quat = np.empty(3), np.empty(4)
+            mujoco.mju_mulPose(pos, quat, p_frame_link, q_frame_link, geom.pos, geom.quat)
+            scale = (float(mesh.scale[0]), float(mesh.scale[1]), float(mesh.scale[2]))
+            out.append(Visual(Path(self._spec.meshdir) / mesh.file, scale, pos, quat))
+        return tuple(out)
+
+    def depth_below_root(self, link: str) -> float:
+        """How far [m] the lowest vertex of ``link``'s compiled meshes lies below the root
+        link's origin, along the root's superior axis (ISB +y): for a foot, the pelvis's height
+        above the floor when the soles stand on it."""
+        model, data = self.model, self._data
+        body = self._body(link)
+        p_root, q_root = self._root
+        r_root = np.empty(9)
+        mujoco.mju_quat2Mat(r_root, q_root)
+        superior = r_root.reshape(3, 3)[:, 1]
+        lowest = math.inf
+        for geom in range(
+            model.body_geomadr[body], model.body_geomadr[body] + model.body_geomnum[body]
+        ):
+            mesh = model.geom_dataid[geom]
+            if model.geom_type[geom] != mujoco.mjtGeom.mjGEOM_MESH or mesh < 0:
+                continue
+            start, count = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
+            vertices = model.mesh_vert[start : start + count].astype(float)
+            p_world = data.geom_xpos[geom] + vertices @ data.geom_xmat[geom].reshape(3, 3).T
+            lowest = min(lowest, float(np.min((p_world - p_root) @ superior)))
+        if not math.isfinite(lowest):
+            raise InputError(f"human.urdf: link {link!r} has no mesh")
+        return -lowest
 
 
 @dataclass(frozen=True)
-class _Link:
-    parent: str | None
-    xyz: np.ndarray
-    """shape (3,), [m]: origin of the joint to the parent, in the parent's frame."""
-    visuals: tuple[_Visual, ...]
+class RigSpec:
+    """The human's geometry in its ISB frame [m], as :class:`HumanRig` needs it."""
 
-
-def _floats(text: str | None, default: str = "0 0 0") -> tuple[float, ...]:
-    return tuple(float(v) for v in (text or default).split())
-
-
-def read_urdf(path: Path) -> dict[str, _Link]:
-    """Links of a URDF: parent, joint origin and mesh visuals (all of its rpy must be zero)."""
-    robot = ET.parse(path).getroot()
-    parents: dict[str, tuple[str, np.ndarray]] = {}
-    for joint in robot.iter("joint"):
-        origin = joint.find("origin")
-        attrs = origin.attrib if origin is not None else {}
-        if any(abs(v) > 1e-12 for v in _floats(attrs.get("rpy"))):
-            raise InputError(f"{path.name}: joint {joint.get('name')} has a rotated origin")
-        child = joint.find("child").get("link")
-        parents[child] = (joint.find("parent").get("link"), np.array(_floats(attrs.get("xyz"))))
-    links = {}
-    for link in robot.iter("link"):
-        visuals = []
-        for visual in link.iter("visual"):
-            mesh = visual.find("geometry/mesh")
-            if mesh is None:
-                continue
-            origin = visual.find("origin")
-            attrs = origin.attrib if origin is not None else {}
-            visuals.append(
-                _Visual(
-                    mesh=Path(mesh.get("filename")).name,
-                    scale=_floats(mesh.get("scale"), "1 1 1"),
-                    xyz=_floats(attrs.get("xyz")),
-                    rpy=_floats(attrs.get("rpy")),
-                )
-            )
-        parent, xyz = parents.get(link.get("name"), (None, np.zeros(3)))
-        links[link.get("name")] = _Link(parent, xyz, tuple(visuals))
-    return links
-
-
-def _zero_pose(links: dict[str, _Link], name: str) -> np.ndarray:
-    """Origin of link ``name`` in the root link's frame in the zero pose, shape (3,) [m]."""
-    link = links[name]
-    return link.xyz if link.parent is None else _zero_pose(links, link.parent) + link.xyz
-
-
-def _read_stl_vertices(path: Path) -> np.ndarray:
-    """Vertices of a binary STL file, shape (3 * n_triangles, 3), in the file's units."""
-    raw = path.read_bytes()
-    count = int(np.frombuffer(raw, dtype="<u4", count=1, offset=80)[0])
-    if len(raw) != 84 + 50 * count:
-        raise InputError(f"{path.name}: not a binary STL file")
-    record = np.dtype([("normal", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
-    return np.frombuffer(raw, dtype=record, count=count, offset=84)["v"].reshape(-1, 3)
+    pelvis_height: float
+    """Height [m] of the pelvis (the lumbar joint) above the floor, soles on the floor."""
+    shoulder: np.ndarray
+    """shape (3,): right shoulder (upper arm origin) relative to the lumbar joint (= pelvis)."""
+    upper_arm: float
+    """Shoulder-to-elbow length [m]."""
+    forearm: float
+    """Elbow-to-grip length [m]: the forearm and :data:`GRIP`."""
 
 
 def add_mesh_geoms(
     root: mjcf.RootElement,
     body: mjcf.Element,
-    visuals: tuple[_Visual, ...],
+    visuals: tuple[Visual, ...],
     offset,
     material,
-    human_dir: Path,
 ) -> None:
     """Add ``visuals`` to ``body`` as visual-only mesh geoms, displaced by ``offset`` [m]."""
     for visual in visuals:
-        name = f"{Path(visual.mesh).stem}_{'_'.join(f'{s:g}' for s in visual.scale)}"
-        mesh = root.asset.find("mesh", name)
+        mesh = root.asset.find("mesh", visual.asset_name)
         if mesh is None:
             mesh = root.asset.add(
-                "mesh",
-                name=name,
-                file=str(human_dir / "meshes" / visual.mesh),
-                scale=list(visual.scale),
+                "mesh", name=visual.asset_name, file=str(visual.file), scale=list(visual.scale)
             )
         body.add(
             "geom",
@@ -175,35 +254,21 @@ def add_mesh_geoms(
             conaffinity=0,
             group=1,
             mass=0.0,
-            pos=np.add(visual.xyz, offset),
-            euler=list(visual.rpy),
+            pos=np.add(visual.pos, offset),
+            quat=visual.quat,
         )
 
 
-@dataclass(frozen=True)
-class RigSpec:
-    """The human's geometry in its ISB frame [m], and the names of its mocap bodies."""
-
-    pelvis_height: float
-    shoulder: np.ndarray
-    """shape (3,): right shoulder (upper arm origin) relative to the lumbar joint (= pelvis)."""
-    upper_arm: float
-    forearm: float
-
-
-def add_human(root: mjcf.RootElement, human_dir: Path) -> RigSpec:
+def add_human(root: mjcf.RootElement, human: HumanModel) -> RigSpec:
     """The posed human body, as four visual-only mocap bodies; returns its geometry.
 
-    The body is example-robot-data's ``human_description`` (BSD-2-Clause, "original work by
-    Gepetto Team members", per its README.md). Its STL files are in neither mm nor m: each
-    URDF visual carries its own scale (~0.006, per axis), which is applied here. Facing the
-    robot (-x1), the human's right is +x2. The bodies are posed from the hand (see
-    :class:`HumanRig`): legs and pelvis stand on the floor ``human_standoff`` behind the hand
-    (the human side-steps with the carry), the upper body leans forward about the lumbar joint
-    just enough to bring the hand within reach, and the right upper arm and forearm solve a
-    two-link IK from the shoulder to the hand.
+    Its STL files are in neither mm nor m: each URDF visual carries its own scale (~0.006, per
+    axis), which MuJoCo applies. Facing the robot (-x1), the human's right is +x2. The bodies
+    are posed from the hand (see :class:`HumanRig`): legs and pelvis stand on the floor
+    ``human_standoff`` behind the hand (the human side-steps with the carry), the upper body
+    leans forward about the lumbar joint just enough to bring the hand within reach, and the
+    right upper arm and forearm solve a two-link IK from the shoulder to the hand.
     """
-    links = read_urdf(human_dir / "robots" / "human.urdf")
     for name, rgba in (
         ("clothes", [0.25, 0.35, 0.55, 1.0]),
         ("trousers", [0.2, 0.2, 0.24, 1.0]),
@@ -212,40 +277,27 @@ def add_human(root: mjcf.RootElement, human_dir: Path) -> RigSpec:
         root.asset.add("material", name=name, rgba=rgba)
 
     # Stand the soles on the floor: the lowest vertex of a foot, in the pelvis frame.
-    foot = links["right_foot"].visuals[0]
-    sole = (_read_stl_vertices(human_dir / "meshes" / foot.mesh)[:, 1] * foot.scale[1]).min()
-    pelvis_height = -float(_zero_pose(links, "right_foot")[1] + foot.xyz[1] + sole)
-
-    placement = {
-        "human_legs": _LEGS,
-        "human_torso": _TORSO,
-        "human_upperarm": ("right_upperarm",),
-        "human_forearm": ("right_lowerarm",),
-    }
-    frame_link = {
-        "human_legs": "middle_pelvis",
-        "human_torso": "middle_pelvis",
-        "human_upperarm": "right_upperarm",
-        "human_forearm": "right_lowerarm",
-    }
-    for body_name, members in placement.items():
+    pelvis_height = human.depth_below_root("right_foot")
+    upright = world_quat(R_WORLD_HUMAN)
+    for body_name, (frame, members) in _PARTS.items():
         body = root.worldbody.add(
-            "body",
-            name=body_name,
-            mocap=True,
-            pos=[1.3, 0.0, pelvis_height],
-            quat=world_quat(R_WORLD_HUMAN),
+            "body", name=body_name, mocap=True, pos=[1.3, 0.0, pelvis_height], quat=upright
         )
-        frame = _zero_pose(links, frame_link[body_name])
         for member in members:
             material = _MATERIALS.get(member, "clothes")
-            offset = _zero_pose(links, member) - frame
-            add_mesh_geoms(root, body, links[member].visuals, offset, material, human_dir)
+            add_mesh_geoms(root, body, human.visuals(member, frame), (0.0, 0.0, 0.0), material)
 
-    shoulder = _zero_pose(links, "right_upperarm") - _zero_pose(links, "middle_pelvis")
-    upper_arm = float(np.linalg.norm(links["right_lowerarm_virtual"].xyz))
-    forearm = float(np.linalg.norm(links["right_hand_virtual"].xyz))
+    shoulder = human.position("right_upperarm")
+    upper_arm = math.dist(shoulder, human.position("right_lowerarm"))
+    forearm = math.dist(human.position("right_lowerarm"), human.position("right_hand"))
     return RigSpec(pelvis_height, shoulder, upper_arm, forearm + GRIP)
+
+
+def world_quat(rotation: np.ndarray) -> np.ndarray:
+    """The unit quaternion (w, x, y, z), shape (4,), of a rotation matrix, shape (3, 3)."""
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(rotation, dtype=float).ravel())
+    return quat
 
 
 class HumanRig:
@@ -379,9 +431,3 @@ def _columns_to_quat(x, y, z) -> tuple[float, float, float, float]:
         return ((z[0] - x[2]) / s, (y[0] + x[1]) / s, 0.25 * s, (z[1] + y[2]) / s)
     s = 2.0 * math.sqrt(1.0 + z[2] - x[0] - y[1])
     return ((x[1] - y[0]) / s, (z[0] + x[2]) / s, (z[1] + y[2]) / s, 0.25 * s)
-
-
-def world_quat(rotation: np.ndarray) -> np.ndarray:
-    quat = np.zeros(4)
-    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(rotation).ravel())
-    return quat

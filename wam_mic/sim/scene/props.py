@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 from dm_control import mjcf
 
 from wam_mic.sim.scene.config import SceneConfig
-from wam_mic.sim.scene.human import GRIP, R_WORLD_HUMAN, add_mesh_geoms, read_urdf, world_quat
+from wam_mic.sim.scene.human import GRIP, R_WORLD_HUMAN, HumanModel, add_mesh_geoms, world_quat
 
 BAG = "bag"
 """Name of the bag's body and of its free joint."""
@@ -189,23 +187,20 @@ def add_bag(root: mjcf.RootElement, config: SceneConfig) -> None:
             )
 
 
-def add_hand(root: mjcf.RootElement, human_dir: Path) -> mjcf.Element:
+def add_hand(root: mjcf.RootElement, human: HumanModel) -> mjcf.Element:
     """The human's right hand: a mocap body whose origin is the grip point.
 
     Its mesh (visual only: a kinematic hand pushing the robot would do so with unbounded force)
     hangs from the wrist, ``GRIP`` above the grip along the hand's long axis.
     """
-    links = read_urdf(human_dir / "robots" / "human.urdf")
     hand = root.worldbody.add(
         "body", name=HAND, mocap=True, pos=[1.0, 0.0, 0.8], quat=world_quat(R_WORLD_HUMAN)
     )
     hand.add("site", name="hand_grip", size=[0.012], rgba=[0.0, 0.8, 1.0, 1.0], group=4)
     skin = root.asset.add("material", name="skin", rgba=[0.87, 0.7, 0.58, 1.0])
-    add_mesh_geoms(root, hand, links["right_hand"].visuals, (0.0, GRIP, 0.0), skin, human_dir)
+    visuals = human.visuals("right_hand", frame="right_hand")
+    add_mesh_geoms(root, hand, visuals, (0.0, GRIP, 0.0), skin)
     return hand
-
-
-# --- The human body ------------------------------------------------------------------------
 
 
 def _look_at(eye, target) -> list[float]:
