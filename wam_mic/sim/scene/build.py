@@ -144,8 +144,8 @@ class Scene:
 
         Writes the hand's mocap position and, with ``pose_human`` and the human body in the
         scene, poses that body around the hand (visual only). Meant for every tick: no checks.
-        The hand alone costs ~2 us; posing the body ~25 us, about one ``mj_step``, so a loop
-        that only renders now and then may pass ``pose_human`` only on the ticks it renders.
+        The hand alone costs ~1 us; posing the body ~27 us, about two ``mj_step``, so the
+        physics loop passes ``pose_human=False`` and a replay poses the ticks it draws.
         """
         p_world = self.task_frame_origin + p_task
         data.mocap_pos[self.hand_mocap_id] = p_world

@@ -301,10 +301,13 @@ def world_quat(rotation: np.ndarray) -> np.ndarray:
 
 
 class HumanRig:
-    """Poses the human's visual mocap bodies around a hand position, every tick.
+    """Poses the human's visual mocap bodies around a hand position (on replay, not per tick).
 
-    Written on Python floats rather than small NumPy arrays: it runs at 1 kHz, and on 3-vectors
-    NumPy's call overhead would cost more than the physics step.
+    Args:
+        spec: the human's geometry, from :func:`add_human`.
+        mocap: mocap index of each of :func:`add_human`'s bodies, by name.
+        hand_mocap: mocap index of the hand, which takes the forearm's orientation.
+        standoff: distance [m] along +x1 from the hand to the pelvis.
     """
 
     def __init__(self, spec: RigSpec, mocap: dict[str, int], hand_mocap: int, standoff: float):
@@ -315,119 +318,81 @@ class HumanRig:
         self._pelvis_height = spec.pelvis_height
         self._l1, self._l2 = spec.upper_arm, spec.forearm
         # The right shoulder relative to the lumbar joint, upright, in world axes.
-        self._shoulder = tuple(float(v) for v in R_WORLD_HUMAN @ spec.shoulder)
-        self._lateral = self._shoulder[1] - _MEDIAL
+        self._shoulder = R_WORLD_HUMAN @ spec.shoulder
+        self._lateral = float(self._shoulder[1]) - _MEDIAL
         self._reach = 0.98 * (self._l1 + self._l2)
-        self._upright = tuple(float(v) for v in world_quat(R_WORLD_HUMAN))
+        self._upright = world_quat(R_WORLD_HUMAN)
 
-    def _shoulder_at(self, pivot, lean: float) -> tuple[float, float, float]:
-        # Leaning forward turns the upper body about +x2 so that up (+z) tips towards -x1.
-        c, s = math.cos(lean), math.sin(lean)
-        x, y, z = self._shoulder
-        return (pivot[0] + c * x - s * z, pivot[1] + y, pivot[2] + s * x + c * z)
+    def _lean(self, pivot: np.ndarray, hand: np.ndarray) -> float:
+        """The smallest forward lean [rad] of the upper body that brings the hand within reach.
 
-    def pose(self, data: mujoco.MjData, p_hand: np.ndarray) -> None:
-        """Pose the body for the hand at ``p_hand``, shape (3,) [m], world frame."""
-        hand = p_hand.tolist()
-        pivot = (hand[0] + self._standoff, hand[1] - self._lateral, self._pelvis_height)
-        data.mocap_pos[self._legs] = pivot
-        data.mocap_pos[self._torso] = pivot
-
-        # Lean no more than needed: the smallest lean that brings the hand within reach. With
-        # q = pivot - hand, |shoulder(lean) - hand|^2 = K + A cos(lean) + B sin(lean).
-        x, y, z = self._shoulder
-        qx, qy, qz = pivot[0] - hand[0], pivot[1] - hand[1], pivot[2] - hand[2]
+        With q = pivot - hand, |shoulder(lean) - hand|^2 = K + A cos(lean) + B sin(lean).
+        """
+        x, y, z = self._shoulder.tolist()
+        qx, qy, qz = (pivot - hand).tolist()
         k = qx * qx + qy * qy + qz * qz + x * x + y * y + z * z + 2.0 * qy * y
         a, b = 2.0 * (qx * x + qz * z), 2.0 * (qz * x - qx * z)
         slack = self._reach * self._reach - k
-        lean = 0.0
-        if a > slack:  # out of reach upright
-            amplitude = math.hypot(a, b)
-            if slack <= -amplitude:
-                lean = _MAX_LEAN
-            else:
-                lean = min(math.atan2(b, a) + math.acos(slack / amplitude), _MAX_LEAN)
-        tilt = (math.cos(0.5 * lean), 0.0, -math.sin(0.5 * lean), 0.0)
-        data.mocap_quat[self._torso] = _quat_mul(tilt, self._upright)
-        forward = (-math.cos(lean), 0.0, -math.sin(lean))  # the torso's anterior axis
+        if a <= slack:  # within reach upright
+            return 0.0
+        amplitude = math.hypot(a, b)
+        if slack <= -amplitude:
+            return _MAX_LEAN
+        return min(math.atan2(b, a) + math.acos(slack / amplitude), _MAX_LEAN)
+
+    def pose(self, data: mujoco.MjData, p_hand: np.ndarray) -> None:
+        """Pose the body for the hand at ``p_hand``, shape (3,) [m], world frame."""
+        hand = np.array(p_hand, dtype=float)
+        pivot = np.array([hand[0] + self._standoff, hand[1] - self._lateral, self._pelvis_height])
+        data.mocap_pos[self._legs] = pivot
+        data.mocap_pos[self._torso] = pivot
+
+        # Leaning forward turns the upper body about +x2, so that up (+z) tips towards -x1.
+        lean = self._lean(pivot, hand)
+        tilt = np.array([math.cos(0.5 * lean), 0.0, -math.sin(0.5 * lean), 0.0])
+        torso = np.empty(4)
+        mujoco.mju_mulQuat(torso, tilt, self._upright)
+        data.mocap_quat[self._torso] = torso
+        forward = np.empty(3)  # the torso's anterior axis
+        mujoco.mju_rotVecQuat(forward, np.array([-1.0, 0.0, 0.0]), tilt)
+        shoulder = np.empty(3)
+        mujoco.mju_rotVecQuat(shoulder, self._shoulder, tilt)
+        shoulder += pivot
 
         # Two-link IK, shoulder -> hand; out of reach, the arm points at the hand, straight.
-        shoulder = self._shoulder_at(pivot, lean)
-        distance = max(math.dist(shoulder, hand), 1e-9)
-        axis = (
-            (hand[0] - shoulder[0]) / distance,
-            (hand[1] - shoulder[1]) / distance,
-            (hand[2] - shoulder[2]) / distance,
-        )
+        axis = hand - shoulder
+        distance = max(mujoco.mju_normalize3(axis), 1e-9)
         l1, l2 = self._l1, self._l2
         reach = min(max(distance, abs(l1 - l2) + 1e-6), l1 + l2 - 1e-6)
         along = (l1 * l1 - l2 * l2 + reach * reach) / (2.0 * reach)
         height = math.sqrt(max(l1 * l1 - along * along, 0.0))
         # The elbow bends down, slightly back and out, as when holding a bag in front.
-        pole = _unit(_reject((0.4, 0.3, -1.0), axis))
-        elbow = (
-            shoulder[0] + along * axis[0] + height * pole[0],
-            shoulder[1] + along * axis[1] + height * pole[1],
-            shoulder[2] + along * axis[2] + height * pole[2],
-        )
-        wrist_end = (
-            shoulder[0] + reach * axis[0],
-            shoulder[1] + reach * axis[1],
-            shoulder[2] + reach * axis[2],
-        )
+        pole = _reject(np.array([0.4, 0.3, -1.0]), axis)
+        mujoco.mju_normalize3(pole)
+        elbow = shoulder + along * axis + height * pole
+        wrist_end = shoulder + reach * axis
         self._place(data, self._upper, shoulder, elbow, forward)
-        fore = self._place(data, self._fore, elbow, wrist_end, forward)
-        data.mocap_quat[self._hand] = fore
+        data.mocap_quat[self._hand] = self._place(data, self._fore, elbow, wrist_end, forward)
 
     @staticmethod
-    def _place(data, mocap: int, start, end, forward) -> tuple[float, float, float, float]:
-        # A limb's ISB frame: -y along the limb, x as close to the body's anterior as it can be.
-        y = _unit((start[0] - end[0], start[1] - end[1], start[2] - end[2]))
-        x = _unit(_reject(forward, y))
-        quat = _columns_to_quat(x, y, _cross(x, y))
+    def _place(data, mocap: int, start, end, forward) -> np.ndarray:
+        """Put a limb's mocap body at ``start`` with its ISB frame on the limb: -y along the
+        limb, x as close to the body's anterior ``forward`` as it can be; returns its quat."""
+        y = start - end
+        mujoco.mju_normalize3(y)
+        x = _reject(forward, y)
+        mujoco.mju_normalize3(x)
+        z = np.empty(3)
+        mujoco.mju_cross(z, x, y)
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, np.column_stack((x, y, z)).ravel())
         data.mocap_pos[mocap] = start
         data.mocap_quat[mocap] = quat
         return quat
 
 
-def _cross(a, b) -> tuple[float, float, float]:
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-
-
-def _reject(v, unit) -> tuple[float, float, float]:
-    """``v`` less its component along ``unit``."""
-    dot = v[0] * unit[0] + v[1] * unit[1] + v[2] * unit[2]
-    return (v[0] - dot * unit[0], v[1] - dot * unit[1], v[2] - dot * unit[2])
-
-
-def _unit(v) -> tuple[float, float, float]:
-    norm = max(math.hypot(*v), 1e-12)
-    return (v[0] / norm, v[1] / norm, v[2] / norm)
-
-
-def _quat_mul(a, b) -> tuple[float, float, float, float]:
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return (
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    )
-
-
-def _columns_to_quat(x, y, z) -> tuple[float, float, float, float]:
-    """Unit quaternion (w, x, y, z) of the rotation whose matrix has columns ``x, y, z``."""
-    # Shepperd's method: divide by the largest of the four candidate magnitudes.
-    trace = x[0] + y[1] + z[2]
-    if trace > 0.0:
-        s = 2.0 * math.sqrt(1.0 + trace)
-        return (0.25 * s, (y[2] - z[1]) / s, (z[0] - x[2]) / s, (x[1] - y[0]) / s)
-    if x[0] > y[1] and x[0] > z[2]:
-        s = 2.0 * math.sqrt(1.0 + x[0] - y[1] - z[2])
-        return ((y[2] - z[1]) / s, 0.25 * s, (y[0] + x[1]) / s, (z[0] + x[2]) / s)
-    if y[1] > z[2]:
-        s = 2.0 * math.sqrt(1.0 + y[1] - x[0] - z[2])
-        return ((z[0] - x[2]) / s, (y[0] + x[1]) / s, 0.25 * s, (z[1] + y[2]) / s)
-    s = 2.0 * math.sqrt(1.0 + z[2] - x[0] - y[1])
-    return ((x[1] - y[0]) / s, (z[0] + x[2]) / s, (z[1] + y[2]) / s, 0.25 * s)
+def _reject(v: np.ndarray, unit: np.ndarray) -> np.ndarray:
+    """``v`` less its component along ``unit``, shape (3,)."""
+    out = np.empty(3)
+    mujoco.mju_addScl3(out, v, unit, -mujoco.mju_dot3(v, unit))
+    return out
