@@ -34,9 +34,6 @@ from wam_mic.sim.scene.props import (
 N_JOINTS = 7
 """Joints of the WAM: ``joint1`` .. ``joint7``, driven by ``motor1`` .. ``motor7``."""
 
-CAMERAS = ("side", "front", "ee")
-"""Names of the review cameras: a wide side view, a front-left view, and one tracking the EE."""
-
 
 @dataclass(frozen=True, eq=False)
 class Scene:
@@ -51,8 +48,6 @@ class Scene:
     config: SceneConfig
     model: mujoco.MjModel
     """The compiled model."""
-    mjcf_root: mjcf.RootElement
-    """The composed MJCF, for callers that extend the scene and recompile."""
     task_frame_origin: np.ndarray
     """shape (3,), [m]: the task frame's origin in the world frame (rotation is identity)."""
     home_qpos: np.ndarray
@@ -198,18 +193,10 @@ class Scene:
         Uses the kinematics of the last step, whose lever arm differs from the current one by
         the motion of one step.
         """
-        site, com = data.site_xpos[self.ee_site_id], data.xipos[self.ee_body_id]
-        lx, ly, lz = site[0] - com[0], site[1] - com[1], site[2] - com[2]
-        fx, fy, fz = f_task[0], f_task[1], f_task[2]
-        # The cross product written out: np.cross costs ten times the rest of this method.
-        data.xfrc_applied[self.ee_body_id] = (
-            fx,
-            fy,
-            fz,
-            ly * fz - lz * fy,
-            lz * fx - lx * fz,
-            lx * fy - ly * fx,
-        )
+        wrench = data.xfrc_applied[self.ee_body_id]
+        wrench[:3] = f_task
+        lever = data.site_xpos[self.ee_site_id] - data.xipos[self.ee_body_id]
+        mujoco.mju_cross(wrench[3:], lever, wrench[:3])
 
     def warnings(self, data: mujoco.MjData) -> dict[str, int]:
         """MuJoCo's warnings raised so far in ``data``: name -> count, only those raised."""
@@ -292,14 +279,14 @@ def build_scene(config: SceneConfig | None = None) -> Scene:
     root.keyframe.add("key", name="home")
 
     model = mujoco.MjModel.from_xml_string(root.to_xml_string(), assets=root.get_assets())
-    scene = _resolve(model, root, config, wam, home_qpos, rig_spec)
+    scene = _resolve(model, config, wam, home_qpos, rig_spec)
 
     # Fill the "home" keyframe with the state reset() produces, so viewers start there too.
     data = mujoco.MjData(model)
     scene.reset(data)
-    key = root.keyframe.key[0]
-    key.qpos, key.mpos, key.mquat = data.qpos, data.mocap_pos.ravel(), data.mocap_quat.ravel()
-    model.key_qpos[0], model.key_mpos[0], model.key_mquat[0] = key.qpos, key.mpos, key.mquat
+    model.key_qpos[0] = data.qpos
+    model.key_mpos[0] = data.mocap_pos.ravel()
+    model.key_mquat[0] = data.mocap_quat.ravel()
     return scene
 
 
@@ -318,7 +305,6 @@ def _home_qpos(wam: mjcf.RootElement) -> np.ndarray:
 
 def _resolve(
     model: mujoco.MjModel,
-    root: mjcf.RootElement,
     config: SceneConfig,
     wam: mjcf.RootElement,
     home_qpos: np.ndarray,
@@ -358,7 +344,6 @@ def _resolve(
     return Scene(
         config=config,
         model=model,
-        mjcf_root=root,
         task_frame_origin=_frozen(origin),
         home_qpos=_frozen(home_qpos),
         qpos_adr=_frozen(model.jnt_qposadr[joints]),

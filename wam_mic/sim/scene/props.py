@@ -213,7 +213,8 @@ def _look_at(eye, target) -> list[float]:
 
 
 def add_cameras(root: mjcf.RootElement, config: SceneConfig, wam: mjcf.RootElement) -> None:
-    """The review cameras of :data:`CAMERAS`, aimed at the workspace between robot and human."""
+    """The review cameras, aimed at the workspace between robot and human: ``side`` (a wide
+    side view), ``front`` (front-left) and ``ee`` (tracking the EE's link)."""
     centre = np.array([0.6, 0.2, config.task_frame_height - 0.35])
     side_eye = np.add(centre, [0.05, -2.7, 0.75])
     front_eye = np.add(centre, [1.9, 1.6, 0.9])
