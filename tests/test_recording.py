@@ -17,7 +17,7 @@ import rerun as rr
 import rerun.chunk as rc
 
 from wam_mic.errors import InputError
-from wam_mic.review import geometry, recording
+from wam_mic.review import entities, geometry, recording
 from wam_mic.review.viewer import rerun_executable, viewer_environment
 
 
@@ -49,10 +49,10 @@ def _entities(store: rc.ChunkStore) -> set[str]:
 
 def _series(store: rc.ChunkStore, entity: str, component: str) -> tuple[np.ndarray, np.ndarray]:
     """(sim_time [s], values (rows, ...)) of one component, through the dataframe API."""
-    table = store.reader(index=recording.TIMELINE, contents=entity).to_arrow_table()
+    table = store.reader(index=entities.TIMELINE, contents=entity).to_arrow_table()
     values = table.column(f"{entity}:{component}").to_pylist()
     keep = [i for i, v in enumerate(values) if v is not None]
-    time = table.column(recording.TIMELINE).cast("int64").to_numpy()[keep] * 1e-9
+    time = table.column(entities.TIMELINE).cast("int64").to_numpy()[keep] * 1e-9
     return time, np.array([values[i] for i in keep], dtype=float)
 
 
@@ -76,36 +76,36 @@ def test_the_file_holds_a_recording_and_its_blueprint(unit_mass):
 
 
 def test_unit_mass_entities(unit_mass):
-    entities = _entities(_store(unit_mass[1]))
+    logged = _entities(_store(unit_mass[1]))
     expected = {
-        recording.EE_ACTUAL,
-        recording.EE_DESIRED,
-        recording.HAND,
-        recording.STIFFNESS_ELLIPSOID,
-        recording.ENERGY,
-        recording.STIFFNESS,
-        recording.DAMPING,
-        recording.VARIANCE_POSITION,
-        recording.VARIANCE_VELOCITY,
-        recording.ERROR_POSITION,
-        recording.ERROR_VELOCITY,
-        recording.PROBES,
-        recording.SUMMARY,
-        f"{recording.PATHS}/actual",
-        f"{recording.PATHS}/desired",
-        f"{recording.PATHS}/hand",
-        f"{recording.DEMONSTRATIONS}/demo0/ee",
+        entities.EE_ACTUAL,
+        entities.EE_DESIRED,
+        entities.HAND,
+        entities.STIFFNESS_ELLIPSOID,
+        entities.ENERGY,
+        entities.STIFFNESS,
+        entities.DAMPING,
+        entities.VARIANCE_POSITION,
+        entities.VARIANCE_VELOCITY,
+        entities.ERROR_POSITION,
+        entities.ERROR_VELOCITY,
+        entities.PROBES,
+        entities.SUMMARY,
+        f"{entities.PATHS}/actual",
+        f"{entities.PATHS}/desired",
+        f"{entities.PATHS}/hand",
+        f"{entities.DEMONSTRATIONS}/demo0/ee",
     }
-    assert expected <= {e.lstrip("/") for e in entities}
+    assert expected <= {e.lstrip("/") for e in logged}
     # No robot in a unit-mass run, no torques, and no force: the scenario does not perturb.
-    assert not any(e.startswith(f"/{recording.BODIES}") for e in entities)
-    assert f"/{recording.JOINT_TORQUE}" not in entities
-    assert f"/{recording.PERTURBATION}" not in entities
+    assert not any(e.startswith(f"/{entities.BODIES}") for e in logged)
+    assert f"/{entities.JOINT_TORQUE}" not in logged
+    assert f"/{entities.PERTURBATION}" not in logged
 
 
 def test_time_range_covers_the_run(unit_mass):
     result, path = unit_mass
-    time, _ = _series(_store(path), f"/{recording.ENERGY}", "Scalars:scalars")
+    time, _ = _series(_store(path), f"/{entities.ENERGY}", "Scalars:scalars")
     duration = result.log.time[-1] - result.log.time[0]
     assert time[0] == pytest.approx(0.0, abs=1e-9)
     assert time[-1] == pytest.approx(duration, abs=1e-9)
@@ -118,9 +118,9 @@ def test_logged_gains_peak_exactly_at_the_summary(unit_mass):
     result, path = unit_mass
     store = _store(path)
     gains = result.summary["gains"]
-    _, k_P = _series(store, f"/{recording.STIFFNESS}", "Scalars:scalars")
-    _, k_V = _series(store, f"/{recording.DAMPING}", "Scalars:scalars")
-    for i, axis in enumerate(recording.AXES):
+    _, k_P = _series(store, f"/{entities.STIFFNESS}", "Scalars:scalars")
+    _, k_V = _series(store, f"/{entities.DAMPING}", "Scalars:scalars")
+    for i, axis in enumerate(entities.AXES):
         assert k_P[:, i].max() == pytest.approx(gains["max_stiffness"][axis], rel=1e-12)
         assert k_V[:, i].max() == pytest.approx(gains["max_damping"][axis], rel=1e-12)
 
@@ -130,12 +130,12 @@ def test_logged_series_are_the_log_at_the_logged_ticks(unit_mass):
     log = result.log
     store = _store(path)
     ticks = recording.logged_ticks(log)
-    time, energy = _series(store, f"/{recording.ENERGY}", "Scalars:scalars")
+    time, energy = _series(store, f"/{entities.ENERGY}", "Scalars:scalars")
     np.testing.assert_allclose(time, log.time[ticks] - log.time[0], atol=1e-9)
     np.testing.assert_allclose(energy, log.command.energy[ticks], rtol=1e-12)
-    _, error = _series(store, f"/{recording.ERROR_POSITION}", "Scalars:scalars")
+    _, error = _series(store, f"/{entities.ERROR_POSITION}", "Scalars:scalars")
     np.testing.assert_allclose(error, log.x[ticks] - log.command.x_des[ticks], rtol=1e-12)
-    _, ee = _series(store, f"/{recording.EE_ACTUAL}", "Points3D:positions")
+    _, ee = _series(store, f"/{entities.EE_ACTUAL}", "Points3D:positions")
     np.testing.assert_allclose(ee.reshape(-1, 3), log.x[ticks], rtol=1e-6)  # float32 in Rerun
 
 
@@ -172,7 +172,7 @@ def test_rerun_turned_off_is_an_error_not_a_missing_file(unit_mass, tmp_path, mo
 def test_the_rate_sets_the_sampling(unit_mass, tmp_path):
     result, _ = unit_mass
     path = recording.write_recording(result, tmp_path / "sparse.rrd", rate=10.0)
-    time, _ = _series(_store(path), f"/{recording.ENERGY}", "Scalars:scalars")
+    time, _ = _series(_store(path), f"/{entities.ENERGY}", "Scalars:scalars")
     duration = result.log.time[-1] - result.log.time[0]
     assert round(10 * duration) <= len(time) <= round(10 * duration) + 12
 
@@ -185,31 +185,31 @@ def test_stiffness_ellipsoid_axes_are_the_eigenvectors():
     from scipy.spatial.transform import Rotation
 
     V = Rotation.from_quat(quaternions).as_matrix()
-    rebuilt = V @ (half_sizes[:, :, None] / recording.STIFFNESS_SCALE * np.swapaxes(V, 1, 2))
+    rebuilt = V @ (half_sizes[:, :, None] / entities.STIFFNESS_SCALE * np.swapaxes(V, 1, 2))
     np.testing.assert_allclose(rebuilt, K_P, atol=1e-9)
 
 
 def test_recorded_ellipsoid_matches_the_stiffness(unit_mass):
     result, path = unit_mass
     ticks = recording.logged_ticks(result.log)
-    _, half = _series(_store(path), f"/{recording.STIFFNESS_ELLIPSOID}", "Ellipsoids3D:half_sizes")
+    _, half = _series(_store(path), f"/{entities.STIFFNESS_ELLIPSOID}", "Ellipsoids3D:half_sizes")
     k_P = np.linalg.eigvalsh(result.log.command.K_P[ticks])
     np.testing.assert_allclose(
-        np.sort(half.reshape(-1, 3), axis=1), recording.STIFFNESS_SCALE * k_P, rtol=1e-5
+        np.sort(half.reshape(-1, 3), axis=1), entities.STIFFNESS_SCALE * k_P, rtol=1e-5
     )
 
 
 def test_wam_recording_has_the_robot_scene_and_torques(wam):
     _, path = wam
-    entities = {e.lstrip("/") for e in _entities(_store(path))}
-    bodies = {e.split("/")[2] for e in entities if e.startswith(recording.BODIES + "/")}
+    logged = {e.lstrip("/") for e in _entities(_store(path))}
+    bodies = {e.split("/")[2] for e in logged if e.startswith(entities.BODIES + "/")}
     links = {f"wam_link{i}" for i in range(1, 8)}
     assert links | {"wam_base", "pedestal", "table", "bag", "hand", "world"} <= bodies
     assert any(b.startswith("human_") for b in bodies)
-    assert {recording.JOINT_TORQUE, recording.JOINT_TORQUE_RATIO} <= entities
+    assert {entities.JOINT_TORQUE, entities.JOINT_TORQUE_RATIO} <= logged
     # Each link carries at least one geom of its own, logged in the link's frame.
     for link in links:
-        assert any(e.startswith(f"{recording.BODIES}/{link}/") for e in entities)
+        assert any(e.startswith(f"{entities.BODIES}/{link}/") for e in logged)
 
 
 def test_wam_body_poses_replay_the_log(wam):
@@ -217,12 +217,12 @@ def test_wam_body_poses_replay_the_log(wam):
     log = result.log
     store = _store(path)
     ticks = recording.logged_ticks(log)
-    _, bag = _series(store, f"/{recording.BODIES}/bag", "Transform3D:translation")
+    _, bag = _series(store, f"/{entities.BODIES}/bag", "Transform3D:translation")
     origin = recording.run_scene(result).task_frame_origin
     np.testing.assert_allclose(bag.reshape(-1, 3), log.bag_pose[ticks, :3] + origin, atol=1e-6)
     # The flange's site is fixed in link7: its logged pose puts it where the log's x says.
-    _, p_link7 = _series(store, f"/{recording.BODIES}/wam_link7", "Transform3D:translation")
-    _, q_link7 = _series(store, f"/{recording.BODIES}/wam_link7", "Transform3D:quaternion")
+    _, p_link7 = _series(store, f"/{entities.BODIES}/wam_link7", "Transform3D:translation")
+    _, q_link7 = _series(store, f"/{entities.BODIES}/wam_link7", "Transform3D:quaternion")
     scene = recording.run_scene(result)
     site = scene.model.site_pos[scene.ee_site_id]
     from scipy.spatial.transform import Rotation
@@ -233,8 +233,8 @@ def test_wam_body_poses_replay_the_log(wam):
 
 def test_wam_torque_ratio_stays_within_the_limits(wam):
     result, path = wam
-    _, ratio = _series(_store(path), f"/{recording.JOINT_TORQUE_RATIO}", "Scalars:scalars")
-    _, tau = _series(_store(path), f"/{recording.JOINT_TORQUE}", "Scalars:scalars")
+    _, ratio = _series(_store(path), f"/{entities.JOINT_TORQUE_RATIO}", "Scalars:scalars")
+    _, tau = _series(_store(path), f"/{entities.JOINT_TORQUE}", "Scalars:scalars")
     assert ratio.shape[1] == 7
     assert np.all(np.abs(ratio) <= 1.0 + 1e-9)
     np.testing.assert_allclose(ratio * result.log.tau_max, tau, rtol=1e-12)
@@ -245,17 +245,17 @@ def test_perturbation_arrow_appears_only_while_the_force_acts(short_run, tmp_pat
     path = recording.write_recording(result, tmp_path / "pert.rrd")
     table = (
         _store(path)
-        .reader(index=recording.TIMELINE, contents=f"/{recording.PERTURBATION}")
+        .reader(index=entities.TIMELINE, contents=f"/{entities.PERTURBATION}")
         .to_arrow_table()
     )
-    vectors = table.column(f"/{recording.PERTURBATION}:Arrows3D:vectors").to_pylist()
-    time = table.column(recording.TIMELINE).cast("int64").to_numpy() * 1e-9
+    vectors = table.column(f"/{entities.PERTURBATION}:Arrows3D:vectors").to_pylist()
+    time = table.column(entities.TIMELINE).cast("int64").to_numpy() * 1e-9
     shown = np.array([bool(v) for v in vectors])
     force = result.log.f_ext[recording.logged_ticks(result.log)]
     np.testing.assert_array_equal(shown, np.any(force != 0.0, axis=1))
     arrows = np.array([v[0] for v in vectors if v])
     f = next(p.force for p in result.scenario.perturbations)
-    np.testing.assert_allclose(arrows, recording.FORCE_SCALE * np.tile(f, (len(arrows), 1)))
+    np.testing.assert_allclose(arrows, entities.FORCE_SCALE * np.tile(f, (len(arrows), 1)))
     starts = [p.start for p in result.scenario.perturbations]
     assert time[shown].min() == pytest.approx(min(starts), abs=1e-3)
 
@@ -390,10 +390,10 @@ def test_video_of_a_wam_run_is_an_mp4_and_logged_frames(wam, tmp_path):
     assert first.std() > 10.0, "the frame shows a scene, not a flat colour"
 
     path = recording.write_recording(result, tmp_path / "with_video.rrd", video=clip)
-    entity = f"/{recording.VIDEO}"
-    table = _store(path).reader(index=recording.TIMELINE, contents=entity).to_arrow_table()
+    entity = f"/{entities.VIDEO}"
+    table = _store(path).reader(index=entities.TIMELINE, contents=entity).to_arrow_table()
     blobs = table.column(f"{entity}:EncodedImage:blob").to_pylist()
-    time = table.column(recording.TIMELINE).cast("int64").to_numpy() * 1e-9
+    time = table.column(entities.TIMELINE).cast("int64").to_numpy() * 1e-9
     np.testing.assert_allclose(time, clip.times, atol=1e-9)
     assert len(blobs) == len(clip.times)
     first = blobs[0][0] if isinstance(blobs[0], list) and len(blobs[0]) == 1 else blobs[0]
@@ -493,12 +493,12 @@ def test_video_frames_go_in_bounded_chunks(wam, tmp_path, monkeypatch):
     result, _ = wam
     clip = video_module.write_video(result, tmp_path / "v.mp4", fps=20.0, width=320, height=240)
     limit = 3 * max(len(frame) for frame in clip.frames_jpeg)
-    monkeypatch.setattr(video_module, "CHUNK_BYTES", limit)
+    monkeypatch.setattr(recording, "CHUNK_BYTES", limit)
     path = recording.write_recording(result, tmp_path / "v.rrd", video=clip)
     rows = [
         chunk.num_rows
         for chunk in rc.RrdReader(path).stream().to_chunks()
-        if chunk.entity_path == f"/{recording.VIDEO}"
+        if chunk.entity_path == f"/{entities.VIDEO}"
     ]
     assert sum(rows) == len(clip.times)
     assert len(rows) >= len(clip.times) // 3 and max(rows) <= 3
@@ -519,16 +519,16 @@ def test_live_stream_sends_the_wam_run_while_it_simulates(tmp_path):
         expected = {
             f"/{path}"
             for path in (
-                recording.EE_ACTUAL,
-                recording.EE_DESIRED,
-                recording.HAND,
-                recording.STIFFNESS,
-                recording.STIFFNESS_ELLIPSOID,
-                f"{recording.BODIES}/wam_link7",
+                entities.EE_ACTUAL,
+                entities.EE_DESIRED,
+                entities.HAND,
+                entities.STIFFNESS,
+                entities.STIFFNESS_ELLIPSOID,
+                f"{entities.BODIES}/wam_link7",
             )
         }
         assert expected <= received_entities(saved, lambda got: expected <= got)
-        times, stiffness = _series(_store(saved), f"/{recording.STIFFNESS}", "Scalars:scalars")
+        times, stiffness = _series(_store(saved), f"/{entities.STIFFNESS}", "Scalars:scalars")
     np.testing.assert_allclose(times, np.arange(0.0, 0.5 + 1e-9, 0.05), atol=1e-9)
     logged = np.diagonal(result.log.command.K_P[::50], axis1=1, axis2=2)
     np.testing.assert_allclose(np.reshape(stiffness, logged.shape), logged)

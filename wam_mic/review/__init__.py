@@ -1,9 +1,8 @@
 """Review a run: its Rerun recording, the paper's figures, an optional video."""
 
+from wam_mic.review.entities import STIFFNESS_SCALE, TIMELINE
 from wam_mic.review.figures import figures_for, make_figure, write_figures
 from wam_mic.review.recording import (
-    STIFFNESS_SCALE,
-    TIMELINE,
     blueprint,
     log_run,
     logged_ticks,

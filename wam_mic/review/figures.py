@@ -36,7 +36,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse
 
 from wam_mic.errors import InputError
-from wam_mic.review.recording import AXIS_COLORS
+from wam_mic.review.entities import AXIS_COLORS
 
 if TYPE_CHECKING:
     from wam_mic.experiments.run import RunResult

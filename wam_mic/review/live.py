@@ -17,7 +17,7 @@ import numpy as np
 import rerun as rr
 
 from wam_mic.review import geometry
-from wam_mic.review.recording import (
+from wam_mic.review.entities import (
     AXES,
     AXIS_COLORS,
     BODIES,
@@ -35,9 +35,8 @@ from wam_mic.review.recording import (
     TASK,
     TIMELINE,
     WORLD,
-    body_pose,
-    stiffness_ellipsoids,
 )
+from wam_mic.review.recording import body_pose, stiffness_ellipsoids
 
 
 class LiveStream:
@@ -62,6 +61,9 @@ class LiveStream:
         import mujoco
 
         model, recording = scene.model, self.recording
+        # A copy to pose the human in: the monitor only reads the simulation's own MjData.
+        self._data = mujoco.MjData(model)
+        self._model = model
         recording.log(WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         recording.log(
             TASK,
@@ -98,10 +100,17 @@ class LiveStream:
         """Log one sample at simulated time ``t`` [s]: ``state`` is the arm's
         :class:`~wam_mic.robot.RobotState`, ``command`` the policy's, ``hand`` (3,) [m]."""
         recording = self.recording
+        import mujoco
+
         recording.set_time(TIMELINE, duration=t)
-        scene.set_hand(data, hand)  # poses the visual-only human body for the next step
+        mine = self._data
+        mine.qpos[:] = data.qpos
+        mine.mocap_pos[:] = data.mocap_pos
+        mine.mocap_quat[:] = data.mocap_quat
+        scene.set_hand(mine, hand)  # poses the visual-only human body in the copy
+        mujoco.mj_kinematics(self._model, mine)
         for b, path in self._moving:
-            recording.log(path, body_pose(data, b))
+            recording.log(path, body_pose(mine, b))
         recording.log(EE_ACTUAL, rr.Points3D([state.x]))
         recording.log(EE_DESIRED, rr.Points3D([command.x_des]))
         recording.log(HAND, rr.Points3D([hand]))

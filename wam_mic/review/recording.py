@@ -58,67 +58,52 @@ import rerun.blueprint as rrb
 from scipy.spatial.transform import Rotation
 
 from wam_mic.errors import InputError
+from wam_mic.review.entities import (
+    AXES,
+    AXIS_COLORS,
+    BODIES,
+    COLOR_ACTUAL,
+    COLOR_DEMO,
+    COLOR_DESIRED,
+    COLOR_FORCE,
+    COLOR_HAND,
+    COLOR_STIFFNESS,
+    DAMPING,
+    DEFAULT_RATE,
+    DEMONSTRATIONS,
+    EE_ACTUAL,
+    EE_DESIRED,
+    ENERGY,
+    ERROR_POSITION,
+    ERROR_VELOCITY,
+    FORCE_SCALE,
+    HAND,
+    JOINT_COLORS,
+    JOINT_TORQUE,
+    JOINT_TORQUE_RATIO,
+    PATHS,
+    PERTURBATION,
+    PERTURBATION_FORCE,
+    PROBES,
+    STIFFNESS,
+    STIFFNESS_ELLIPSOID,
+    STIFFNESS_SCALE,
+    SUMMARY,
+    TASK,
+    TIMELINE,
+    VARIANCE_POSITION,
+    VARIANCE_VELOCITY,
+    VIDEO,
+    WORLD,
+    nearest_ticks,
+    replay,
+)
 
 if TYPE_CHECKING:
     from wam_mic.experiments.run import RunResult
     from wam_mic.review.video import Video
     from wam_mic.sim.log import TickLog
     from wam_mic.sim.scene import Scene
-
-TIMELINE = "sim_time"
-"""The recording's timeline: simulated time from the run's first tick, a duration [s]."""
-DEFAULT_RATE = 100.0
-"""Logged ticks per simulated second [Hz]."""
-STIFFNESS_SCALE = 1e-3
-"""Half-axis of the stiffness ellipsoid per unit of stiffness [m per N/m]."""
-FORCE_SCALE = 5e-3
-"""Length of the perturbation arrow per unit of force [m per N]: 50 N is 0.25 m."""
-
-WORLD = "world"
-BODIES = "world/bodies"
-TASK = "world/task"
-EE_ACTUAL = "world/task/ee/actual"
-EE_DESIRED = "world/task/ee/desired"
-HAND = "world/task/hand"
-PATHS = "world/task/paths"
-DEMONSTRATIONS = "world/task/demonstrations"
-PROBES = "world/task/probes"
-STIFFNESS_ELLIPSOID = "world/task/ee/stiffness"
-PERTURBATION = "world/task/ee/perturbation"
-ENERGY = "plots/energy"
-STIFFNESS = "plots/stiffness"
-DAMPING = "plots/damping"
-VARIANCE_POSITION = "plots/variance/position"
-VARIANCE_VELOCITY = "plots/variance/velocity"
-ERROR_POSITION = "plots/tracking_error/position"
-ERROR_VELOCITY = "plots/tracking_error/velocity"
-PERTURBATION_FORCE = "plots/perturbation_force"
-JOINT_TORQUE = "plots/joint_torque"
-JOINT_TORQUE_RATIO = "plots/joint_torque_ratio"
-VIDEO = "video/side"
-SUMMARY = "run/summary"
-
-AXES = ("x1", "x2", "x3")
-AXIS_COLORS = ((214, 39, 40), (44, 160, 44), (31, 119, 180))
-"""x1, x2, x3: red, green, blue, as Rerun draws a frame's axes; the figures use the same."""
-JOINT_COLORS = (
-    (31, 119, 180),
-    (255, 127, 14),
-    (44, 160, 44),
-    (214, 39, 40),
-    (148, 103, 189),
-    (140, 86, 75),
-    (227, 119, 194),
-)
-COLOR_ACTUAL = (40, 170, 60)
-"""The reproduced EE, green as in the paper's Fig. 3."""
-COLOR_DESIRED = (255, 140, 0)
-COLOR_HAND = (140, 60, 200)
-"""The human hand, purple as in Fig. 3."""
-COLOR_DEMO = (30, 30, 30)
-"""Demonstrated paths, black as in Fig. 3."""
-COLOR_STIFFNESS = (255, 140, 0, 200)
-COLOR_FORCE = (230, 20, 20)
 
 
 def logged_ticks(log: TickLog, rate: float = DEFAULT_RATE) -> np.ndarray:
@@ -134,11 +119,8 @@ def logged_ticks(log: TickLog, rate: float = DEFAULT_RATE) -> np.ndarray:
     valid = isinstance(rate, numbers.Real) and not isinstance(rate, bool)
     if not valid or not math.isfinite(rate) or rate <= 0.0:
         raise InputError(f"rate: expected a positive number of samples per second, got {rate!r}")
-    time = log.time
-    n = len(time)
-    samples = np.arange(time[0], time[-1], 1.0 / rate)
-    after = np.clip(np.searchsorted(time, samples), 1, n - 1)
-    nearest = np.where(samples - time[after - 1] <= time[after] - samples, after - 1, after)
+    n = len(log.time)
+    nearest = nearest_ticks(log.time, rate)
     k_P = np.diagonal(log.command.K_P, axis1=1, axis2=2)
     k_V = np.diagonal(log.command.K_V, axis1=1, axis2=2)
     active = np.any(log.f_ext != 0.0, axis=1)
@@ -291,17 +273,10 @@ def _log_bodies(recording, scene, log, ticks, index) -> None:
             )
     moving_drawn = [b for b in drawn if moving[b]]
 
-    # Replay the logged state through the kinematics: joints from log.q, the bag's free joint
-    # from log.bag_pose (task -> world), the hand and the posed human from the logged hand.
-    bag = slice(scene.bag_qpos_adr, scene.bag_qpos_adr + 7)
-    offset = np.r_[scene.task_frame_origin, np.zeros(4)]
     translation = np.empty((len(moving_drawn), len(ticks), 3))
     quaternion = np.empty((len(moving_drawn), len(ticks), 4))
     for k, n in enumerate(ticks):
-        data.qpos[scene.qpos_adr] = log.q[n]
-        if log.bag_pose is not None:
-            data.qpos[bag] = log.bag_pose[n] + offset
-        scene.set_hand(data, log.hand[n])
+        replay(scene, data, log, n)
         mujoco.mj_kinematics(model, data)
         translation[:, k] = data.xpos[moving_drawn]
         quaternion[:, k] = data.xquat[moving_drawn][:, [1, 2, 3, 0]]  # MuJoCo wxyz -> xyzw
@@ -311,6 +286,35 @@ def _log_bodies(recording, scene, log, ticks, index) -> None:
             indexes=index,
             columns=rr.Transform3D.columns(translation=translation[i], quaternion=quaternion[i]),
         )
+
+
+CHUNK_BYTES = 1 << 20
+"""Largest batch of JPEG frames sent to Rerun at once [bytes] (a chunk holds one batch)."""
+
+
+def log_video(recording: rr.RecordingStream, video: Video, entity: str = VIDEO) -> None:
+    """Log a :class:`~wam_mic.review.video.Video`'s frames as images at their times on
+    ``sim_time``.
+
+    Sent in chunks of at most :data:`CHUNK_BYTES` rather than one chunk of every frame
+    (~6 MB for the 8 s transport): a viewer fed over the network then gets the images in
+    pieces, and Rerun's store keeps chunks near its usual size.
+    """
+    start = 0
+    while start < len(video.frames_jpeg):
+        stop, size = start, 0
+        while stop < len(video.frames_jpeg) and (
+            stop == start or size + len(video.frames_jpeg[stop]) <= CHUNK_BYTES
+        ):
+            size += len(video.frames_jpeg[stop])
+            stop += 1
+        frames = list(video.frames_jpeg[start:stop])
+        recording.send_columns(
+            entity,
+            indexes=[rr.TimeColumn(TIMELINE, duration=video.times[start:stop])],
+            columns=rr.EncodedImage.columns(blob=frames, media_type=["image/jpeg"] * len(frames)),
+        )
+        start = stop
 
 
 def body_pose(data, body: int) -> rr.Transform3D:
@@ -500,7 +504,7 @@ def write_recording(
         )
         log_run(result, recording, rate=rate, scene=scene)
         if video is not None:
-            video.log(recording, VIDEO)
+            log_video(recording, video)
         recording.flush()
         recording.disconnect()  # closes the file sink and writes the footer
         os.replace(tmp, path)

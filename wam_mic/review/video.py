@@ -17,23 +17,21 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-import rerun as rr
 
 from wam_mic.errors import InputError
-from wam_mic.review.recording import TIMELINE, VIDEO, run_scene
+from wam_mic.review.entities import nearest_ticks, replay
 
 if TYPE_CHECKING:
     from wam_mic.experiments.run import RunResult
 
 DEFAULT_FPS = 25.0
 """Frames per simulated second [Hz]."""
-CHUNK_BYTES = 1 << 20
-"""Largest batch of JPEG frames sent to Rerun at once [bytes] (a chunk holds one batch)."""
 
 
 @dataclass(frozen=True)
 class Video:
-    """A rendered video of a run: the MP4 file and the frames, for a recording."""
+    """A rendered video of a run, plain data: the MP4 file and the frames (the recording logs
+    them, :func:`wam_mic.review.recording.log_video`)."""
 
     path: Path
     """The MP4 file."""
@@ -44,42 +42,10 @@ class Video:
     camera: str
     """The MuJoCo camera it was rendered from."""
 
-    def log(self, recording: rr.RecordingStream, entity: str = VIDEO) -> None:
-        """Log the frames as images at their times on ``sim_time``.
-
-        Sent in chunks of at most :data:`CHUNK_BYTES` rather than one chunk of every frame
-        (~6 MB for the 8 s transport): a viewer fed over the network then gets the images in
-        pieces, and Rerun's store keeps chunks near its usual size.
-        """
-        start = 0
-        while start < len(self.frames_jpeg):
-            stop, size = start, 0
-            while stop < len(self.frames_jpeg) and (
-                stop == start or size + len(self.frames_jpeg[stop]) <= CHUNK_BYTES
-            ):
-                size += len(self.frames_jpeg[stop])
-                stop += 1
-            frames = list(self.frames_jpeg[start:stop])
-            recording.send_columns(
-                entity,
-                indexes=[rr.TimeColumn(TIMELINE, duration=self.times[start:stop])],
-                columns=rr.EncodedImage.columns(
-                    blob=frames, media_type=["image/jpeg"] * len(frames)
-                ),
-            )
-            start = stop
-
 
 def frame_ticks(time: np.ndarray, fps: float) -> np.ndarray:
-    """Indices of the ticks nearest to ``t0, t0 + 1/fps, ...`` up to the last tick, shape (F,).
-
-    Args:
-        time: tick times, shape (N,), [s].
-        fps: frames per second [Hz].
-    """
-    samples = np.arange(time[0], time[-1] + 0.5 / fps, 1.0 / fps)
-    after = np.clip(np.searchsorted(time, samples), 1, len(time) - 1)
-    return np.where(samples - time[after - 1] <= time[after] - samples, after - 1, after)
+    """Indices of the ticks nearest to ``t0, t0 + 1/fps, ...`` up to the last tick, shape (F,)."""
+    return nearest_ticks(time, fps, through_end=True)
 
 
 def write_video(
@@ -127,7 +93,7 @@ def write_video(
     import mujoco
     from PIL import Image
 
-    scene = run_scene(result)
+    scene = result.scene
     model = scene.model
     if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
         raise InputError(f"camera: the scene has no camera {camera!r}")
@@ -142,8 +108,6 @@ def write_video(
     ticks = frame_ticks(log.time, fps)
     data = mujoco.MjData(model)
     scene.reset(data)
-    bag = slice(scene.bag_qpos_adr, scene.bag_qpos_adr + 7)
-    offset = np.r_[scene.task_frame_origin, np.zeros(4)]
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.mp4")
@@ -155,10 +119,7 @@ def write_video(
         writer.send(None)  # start ffmpeg
         with _Offscreen(model, camera, width, height, shadows=shadows) as render:
             for n in ticks:
-                data.qpos[scene.qpos_adr] = log.q[n]
-                if log.bag_pose is not None:
-                    data.qpos[bag] = log.bag_pose[n] + offset
-                scene.set_hand(data, log.hand[n])
+                replay(scene, data, log, n)
                 mujoco.mj_forward(model, data)  # kinematics, and the cameras and lights
                 pixels = render(data)
                 writer.send(pixels)

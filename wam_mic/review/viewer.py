@@ -26,14 +26,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from wam_mic.errors import InputError
-from wam_mic.review.recording import (
-    DEFAULT_RATE,
-    VIDEO,
-    blueprint,
-    log_run,
-    new_recording,
-    run_scene,
-)
+from wam_mic.review.entities import DEFAULT_RATE
+from wam_mic.review.recording import blueprint, log_run, log_video, new_recording, run_scene
 
 if TYPE_CHECKING:
     from wam_mic.experiments.run import RunResult
@@ -312,7 +306,7 @@ def stream(
     )
     log_run(result, recording, rate=rate, scene=scene)
     if video is not None:
-        video.log(recording, VIDEO)
+        log_video(recording, video)
     recording.flush(timeout_sec=60.0)
     recording.disconnect()
     return viewer
