@@ -58,7 +58,7 @@ class RunResult:
     reference: Demonstration
     """The demonstration whose hand is played back and whose EE path is the reference."""
     demonstrations: tuple[Demonstration, ...]
-    policy: object
+    policy: UncertaintyAwarePolicy | GMRPolicy
     """The policy that drove the run."""
     probe_points: np.ndarray
     """The uncertainty probe points p1, p2, ... (K, 3), [m]."""

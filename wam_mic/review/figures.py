@@ -213,10 +213,11 @@ def figure_5(result: RunResult) -> Figure:
 def gmm_of(result: RunResult) -> tuple[GaussianMixture | None, int | None]:
     """The run's GMM (a :class:`~wam_mic.learning.gmm.GaussianMixture` over
     ``[hand, x, xd]``) and the index of ``x`` in it, or ``(None, None)``."""
-    gmm = getattr(result.policy, "gmm", None)
-    if gmm is None:
+    from wam_mic.policy.gmr_mic import GMRPolicy
+
+    if not isinstance(result.policy, GMRPolicy):
         return None, None
-    return gmm, len(result.policy.input_indices)
+    return result.policy.gmm, len(result.policy.input_indices)
 
 
 def covariance_ellipse(mean, covariance, n_std: float = 2.0, **style) -> Ellipse:
