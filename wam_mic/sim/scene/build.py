@@ -13,11 +13,11 @@ from wam_mic.assets import wam_xml_path
 from wam_mic.errors import InputError
 from wam_mic.sim.scene.config import SceneConfig
 from wam_mic.sim.scene.human import (
-    HumanModel,
     HumanRig,
     RigSpec,
     add_human,
     human_description_dir,
+    load_human,
 )
 from wam_mic.sim.scene.props import (
     BAG,
@@ -233,7 +233,8 @@ def build_scene(config: SceneConfig | None = None) -> Scene:
 
     Raises:
         FileNotFoundError: the WAM's MJCF file or example-robot-data's human model is missing.
-        InputError: the WAM's MJCF lacks one of the names this module relies on.
+        InputError: the WAM's MJCF lacks one of the names this module relies on, or MuJoCo
+            cannot compile the human's URDF.
     """
     config = config or SceneConfig()
     wam_path = Path(config.wam_xml) if config.wam_xml is not None else wam_xml_path()
@@ -254,7 +255,7 @@ def build_scene(config: SceneConfig | None = None) -> Scene:
 
     add_table(root, config)
     add_bag(root, config)
-    human = HumanModel(human_description_dir())
+    human = load_human(human_description_dir())
     hand = add_hand(root, human)
     rig_spec = add_human(root, human) if config.human else None
 

@@ -12,6 +12,7 @@ convention (x anterior, y superior, z to the right).
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 from dataclasses import dataclass
@@ -181,6 +182,9 @@ class HumanModel:
         """The mesh visuals of ``link``, placed in the frame of link ``frame``."""
         p_frame_link, q_frame_link = self._relative(self._world_pose(frame), self._world_pose(link))
         out = []
+        # From the parsed spec, not the compiled model: its geoms keep the URDF's visual
+        # origins, while compiled mesh geoms carry the shift of each mesh to its principal
+        # frame, which the scene's own compile applies again to the same mesh files.
         for geom in self._spec.body(link).geoms:
             if geom.type != mujoco.mjtGeom.mjGEOM_MESH:
                 continue
@@ -215,6 +219,13 @@ class HumanModel:
         if not math.isfinite(lowest):
             raise InputError(f"human.urdf: link {link!r} has no mesh")
         return -lowest
+
+
+@functools.cache
+def load_human(human_dir: Path) -> HumanModel:
+    """The :class:`HumanModel` of ``human_dir``, compiled once per process (~45 ms) and only
+    read after that."""
+    return HumanModel(human_dir)
 
 
 @dataclass(frozen=True)
