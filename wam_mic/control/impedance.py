@@ -109,7 +109,8 @@ class ControlOutput:
     saturated: bool
     """Whether any joint torque was clipped to its limit."""
     fallback: bool
-    """Whether non-finite input made the controller fall back to gravity compensation."""
+    """Whether the controller fell back to gravity compensation: the command was not finite,
+    or the torques came out non-finite (a non-finite, overflowing or non-physical state)."""
 
 
 def rotation_error(R_ref: np.ndarray, R: np.ndarray) -> np.ndarray:
