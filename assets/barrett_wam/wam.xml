@@ -8,6 +8,7 @@
 
   Joint range, armature and damping and each motor's ctrlrange are written on the element
   itself, not in a default class: wam_mic.robot reads ctrlrange and armature from this text.
+  The default class makes the joint limits act as the WAM's hard stops (README.md says why).
 -->
 <mujoco model="wam">
   <compiler angle="radian" autolimits="true"/>
@@ -16,7 +17,7 @@
 
   <default>
     <default class="wam">
-      <joint type="hinge" axis="0 0 1"/>
+      <joint type="hinge" axis="0 0 1" solreflimit="0.002 1" solimplimit="0.99 0.999 0.001" margin="0.03"/>
       <motor ctrllimited="true" gear="1"/>
       <default class="visual">
         <geom type="capsule" contype="0" conaffinity="0" group="2" density="0" material="white"/>
