@@ -1,0 +1,113 @@
+"""The fault table: each tracker fault and push on the WAM, for a short window.
+
+Nothing non-finite reaches MuJoCo or the motors, no run aborts, the arm stays within its
+hard stops, and every summary says honestly what happened (status and reasons).
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from wam_mic.experiments import load_scenario, run
+from wam_mic.experiments.scenario import (
+    OutlierConfig,
+    PerturbationConfig,
+    SensorConfig,
+    WindowConfig,
+)
+from wam_mic.safety import SafetyConfig
+
+DURATION = 2.0  # [s] of the transport: the lift's fastest part, where the stiffness peaks
+DIAGONAL = tuple(np.array([-1.0, -1.0, -1.0]) / np.sqrt(3.0))
+
+FAULTS = {
+    "clean": {},
+    "dropout": {"sensor": SensorConfig(dropouts=(WindowConfig(1.0, 0.3),))},
+    "freeze": {"sensor": SensorConfig(freezes=(WindowConfig(0.8, 0.5),))},
+    "outlier": {"sensor": SensorConfig(outliers=(OutlierConfig(1.2, (0.5, 0.0, 0.0)),))},
+    "noise_5mm": {"sensor": SensorConfig(noise_std=5e-3)},
+    "latency_50ms": {"sensor": SensorConfig(latency=0.05)},
+    "clean_tank": {"safety": SafetyConfig(energy_tank=True)},
+    "push_200N_0.5s": {
+        "perturbations": (PerturbationConfig(1.0, 0.5, tuple(200.0 * np.array(DIAGONAL))),)
+    },
+    "push_200N_0.5s_tank": {
+        "perturbations": (PerturbationConfig(1.0, 0.5, tuple(200.0 * np.array(DIAGONAL))),),
+        "safety": SafetyConfig(energy_tank=True),
+    },
+}
+
+
+@pytest.fixture(scope="module")
+def fault_runs():
+    base = dataclasses.replace(load_scenario("transport"), duration=DURATION)
+    cache = {}
+
+    def get(name: str):
+        if name not in cache:
+            cache[name] = run(dataclasses.replace(base, **FAULTS[name]))
+        return cache[name]
+
+    return get
+
+
+@pytest.mark.parametrize("fault", list(FAULTS))
+def test_every_fault_runs_to_the_end_finite_within_limits_and_says_so(fault_runs, fault):
+    result = fault_runs(fault)
+    log, summary = result.log, result.summary
+    assert log.time[-1] == pytest.approx(DURATION)
+    for values in (log.q, log.qd, log.tau, log.x, log.hand, log.command.K_P, log.command.x_des):
+        assert np.all(np.isfinite(values)), fault
+    assert np.all(np.abs(log.tau) <= log.tau_max)
+    # The hard stops hold (assets/barrett_wam/README.md): no joint 0.02 rad past its range.
+    assert min(summary["limits"]["min_joint_margin_rad"]) >= -0.02
+    assert not summary.get("mujoco_warnings")
+    lost = fault == "dropout"
+    assert summary["tracker"]["lost_ticks"] == (300 if lost else 0)
+    expected = "degraded" if lost else "ok"
+    assert summary["status"] == expected, summary["status_reasons"]
+
+
+def test_a_lost_tracker_holds_x_des_and_ramps_to_the_far_field(fault_runs):
+    result = fault_runs("dropout")
+    log = result.log
+    lost = (log.time >= 1.0) & (log.time < 1.3)
+    first = np.argmax(lost)
+    np.testing.assert_array_equal(
+        log.command.x_des[lost], np.tile(log.command.x_des[first - 1], (lost.sum(), 1))
+    )
+    np.testing.assert_array_equal(log.command.xd_des[lost], 0.0)
+    k = np.diagonal(log.command.K_P, axis1=1, axis2=2)
+    far = result.policy.far_field_gains()[0]
+    ramp_end = first + round(0.2 / 1e-3)  # sensor.loss_ramp = 0.2 s
+    np.testing.assert_allclose(
+        k[ramp_end : np.flatnonzero(lost)[-1] + 1], np.tile(far, (100, 1)), rtol=1e-12
+    )
+    # The stiffness falls monotonically to the far field during the ramp, and resumes after.
+    assert np.all(np.diff(k[first - 1 : ramp_end + 1], axis=0) <= 1e-12)
+    after = np.flatnonzero(lost)[-1] + 1
+    clean = fault_runs("clean").log
+    np.testing.assert_allclose(
+        log.command.K_P[after], clean.command.K_P[after], rtol=1e-6, atol=1e-9
+    )  # the policy's gains again: the same hand, the same query (the state differs)
+
+
+def test_the_energy_tank_keeps_the_push_passive_and_the_tracking_unchanged(fault_runs):
+    free, tank = fault_runs("push_200N_0.5s"), fault_runs("push_200N_0.5s_tank")
+    # Without the tank the push's displacement lets the rising stiffness inject energy.
+    assert free.summary["passivity"]["injected_energy_J_per_kg"] > 0.0
+    # With it, the stiffness injects no more than the tank held (its level never < 0), and
+    # less than without.
+    passivity = tank.summary["passivity"]
+    assert passivity["tank_min_J_per_kg"] >= -1e-12
+    assert (
+        passivity["injected_energy_J_per_kg"]
+        <= free.summary["passivity"]["injected_energy_J_per_kg"]
+    )
+    # In the undisturbed transport the tank never runs dry: the gains, hence the tracking,
+    # are the policy's own (claims (a), (b) unchanged).
+    clean, clean_tank = fault_runs("clean"), fault_runs("clean_tank")
+    assert clean_tank.summary["passivity"]["tank_min_J_per_kg"] > 0.0
+    np.testing.assert_array_equal(clean_tank.log.command.K_P, clean.log.command.K_P)
+    assert clean_tank.summary["tracking"] == clean.summary["tracking"]
