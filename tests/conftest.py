@@ -12,27 +12,11 @@ def repo_root() -> Path:
 
 
 @pytest.fixture(scope="session")
-def scenario_run():
-    """Run a bundled scenario once per test session: ``scenario_run("transport")``."""
-    from wam_mic.experiments import load_scenario, run
-
-    cache = {}
-
-    def get(name: str):
-        if name not in cache:
-            cache[name] = run(load_scenario(name))
-        return cache[name]
-
-    return get
-
-
-@pytest.fixture(scope="session")
 def short_run():
-    """Run a bundled scenario once per session, optionally cut short or on the other plant.
-
-    ``short_run("transport", duration=1.0)`` runs 1 s of the WAM transport;
+    """Run a bundled scenario once per test session, optionally cut short or on the other
+    plant: ``short_run("transport", duration=1.0)`` runs 1 s of the WAM transport;
     ``short_run("perturbation", plant="pointmass")`` the whole scenario on the unit mass.
-    """
+    One cache for the whole session, shared with :func:`scenario_run`."""
     import dataclasses
 
     from wam_mic.experiments import load_scenario, run
@@ -52,3 +36,9 @@ def short_run():
         return cache[key]
 
     return get
+
+
+@pytest.fixture(scope="session")
+def scenario_run(short_run):
+    """Run a bundled scenario, whole, once per test session: ``scenario_run("transport")``."""
+    return lambda name: short_run(name)
