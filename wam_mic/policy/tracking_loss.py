@@ -48,6 +48,10 @@ class TrackingLossGuard:
     def __call__(self, hand) -> ImpedanceCommand:
         hand = np.asarray(hand, dtype=float)
         if hand.ndim == 1:
+            if np.isfinite(hand.dot(hand)):  # the 1 kHz loop's case: one valid sample
+                command = self.policy(hand)
+                self._last, self._lost_for = command, 0
+                return command
             return self._batch(hand[None])[0]
         return self._batch(hand)
 
