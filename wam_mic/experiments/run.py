@@ -22,6 +22,7 @@ from wam_mic.experiments import metrics
 from wam_mic.experiments.scenario import Scenario
 from wam_mic.policy.command import ImpedanceCommand
 from wam_mic.policy.gmr_mic import GMRParameters, GMRPolicy
+from wam_mic.policy.multirate import SampledPolicy
 from wam_mic.policy.tracking_loss import TrackingLossGuard
 from wam_mic.policy.uncertainty_aware import UncertaintyAwareParameters, UncertaintyAwarePolicy
 from wam_mic.safety.passivity import GainShaper
@@ -280,11 +281,15 @@ def run(
         scene = build_scene(scene_config(scenario))
 
     def simulate(pulses, progress=None, monitor=None):
-        guarded = TrackingLossGuard(policy, far_field, loss_ramp=scenario.sensor.loss_ramp, dt=dt)
+        every = round(1.0 / (scenario.policy.rate * dt))
+        guarded = TrackingLossGuard(
+            policy, far_field, loss_ramp=scenario.sensor.loss_ramp, dt=every * dt
+        )
+        sampled = SampledPolicy(guarded, every=every, dt=dt)
         shaper = GainShaper(scenario.safety, dt, len(ticks))
         if scene is None:
             log = simulate_pointmass(
-                guarded,
+                sampled,
                 hand,
                 dt=dt,
                 duration=duration,
@@ -298,7 +303,7 @@ def run(
         from wam_mic.sim.wam import WamRunConfig, simulate_wam
 
         log = simulate_wam(
-            guarded,
+            sampled,
             hand,
             scene=scene,
             config=WamRunConfig(mode=ControlMode(scenario.plant.compensation)),

@@ -80,6 +80,11 @@ class PolicyConfig:
     linear in the data), the paper's."""
     n_components: int = 4
     """GMM only: number of Gaussian components."""
+    rate: float = 1000.0
+    """How often the policy is queried, [Hz] (at most the loop's ``1 / plant.dt``, whose
+    period it must divide); between queries its command is held, ``x_des`` advancing with
+    ``xd_des`` (:class:`wam_mic.policy.multirate.SampledPolicy`). 1000 Hz with a 1 ms tick
+    queries every tick, as the paper."""
 
 
 @dataclass(frozen=True)
@@ -315,6 +320,12 @@ def _check(scenario: Scenario, source: str) -> None:
     for name in ("lambda_R", "lambda_E", "length_scale", "signal_variance", "noise_variance"):
         if getattr(scenario.policy, name) <= 0:
             fail(f"policy.{name}: must be > 0, got {getattr(scenario.policy, name)}")
+    every = 1.0 / (scenario.policy.rate * scenario.plant.dt) if scenario.policy.rate > 0 else 0
+    if not (every >= 1.0 - 1e-9 and abs(every - round(every)) < 1e-6):
+        fail(
+            f"policy.rate: {scenario.policy.rate:g} Hz must divide the loop's "
+            f"{1.0 / scenario.plant.dt:g} Hz (1 / plant.dt)"
+        )
     if scenario.policy.n_components < 1:
         fail(f"policy.n_components: must be >= 1, got {scenario.policy.n_components}")
     demos = scenario.demonstrations
