@@ -111,3 +111,24 @@ def test_the_energy_tank_keeps_the_push_passive_and_the_tracking_unchanged(fault
     assert clean_tank.summary["passivity"]["tank_min_J_per_kg"] > 0.0
     np.testing.assert_array_equal(clean_tank.log.command.K_P, clean.log.command.K_P)
     assert clean_tank.summary["tracking"] == clean.summary["tracking"]
+
+
+def test_an_unstable_simulation_is_never_a_normal_result(tmp_path, capsys):
+    """A push MuJoCo cannot integrate (1e9 N): it warns and resets the arm. The run says so:
+    status "degraded" naming the warning, exit code 3, the torques still finite."""
+    from wam_mic.cli import main
+
+    scenario = tmp_path / "absurd.toml"
+    scenario.write_text(
+        'duration = 0.5\n[plant]\nkind = "wam"\n'
+        "[[perturbations]]\nstart = 0.2\nduration = 0.05\nforce = [1e9, 0.0, 0.0]\n"
+    )
+    out = tmp_path / "out"
+    assert main(["run", str(scenario), "--out", str(out), "--no-recording"]) == 3
+    assert "wam-mic: run degraded:" in capsys.readouterr().err
+    import json
+
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "degraded"
+    assert summary["mujoco_warnings"]["mjWARN_BADQACC"] >= 1
+    assert any("MuJoCo warning mjWARN_BADQACC" in r for r in summary["status_reasons"])

@@ -337,6 +337,7 @@ def run(
         "tank_min_J_per_kg": None if not scenario.safety.energy_tank else float(shaper.tank.min()),
     }
     if scene is not None:
+        summary["mujoco_warnings"] = dict(log.mujoco_warnings or {})
         q_range = scene.model.jnt_range[: log.q.shape[1]]
         summary["limits"] = metrics.limits(log, q_range[:, 0], q_range[:, 1])
     else:

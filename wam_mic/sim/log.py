@@ -44,5 +44,10 @@ class TickLog:
     """WAM only: the bag's free-joint pose, position (task frame) then quaternion (w, x, y,
     z), shape (N, 7), [m, -]."""
 
+    mujoco_warnings: dict[str, int] | None = None
+    """WAM only: MuJoCo's warnings raised during the run, name -> count (e.g.
+    ``mjWARN_BADQACC``: an unstable step, after which MuJoCo reset the state); empty when
+    none fired."""
+
     def __len__(self) -> int:
         return len(self.time)

@@ -218,4 +218,5 @@ def simulate_wam(
         tau_max=robot.tau_max.copy(),
         saturated=log_saturated,
         bag_pose=log_bag - np.r_[scene.task_frame_origin, np.zeros(4)],
+        mujoco_warnings=scene.warnings(data),
     )
