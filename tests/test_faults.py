@@ -27,6 +27,10 @@ FAULTS = {
     "freeze": {"sensor": SensorConfig(freezes=(WindowConfig(0.8, 0.5),))},
     "outlier": {"sensor": SensorConfig(outliers=(OutlierConfig(1.2, (0.5, 0.0, 0.0)),))},
     "noise_5mm": {"sensor": SensorConfig(noise_std=5e-3)},
+    "noise_5mm_filtered": {
+        "sensor": SensorConfig(noise_std=5e-3),
+        "safety": SafetyConfig(gain_filter_tau=0.02),
+    },
     "latency_50ms": {"sensor": SensorConfig(latency=0.05)},
     "clean_tank": {"safety": SafetyConfig(energy_tank=True)},
     "push_200N_0.5s": {
@@ -132,3 +136,19 @@ def test_an_unstable_simulation_is_never_a_normal_result(tmp_path, capsys):
     assert summary["status"] == "degraded"
     assert summary["mujoco_warnings"]["mjWARN_BADQACC"] >= 1
     assert any("MuJoCo warning mjWARN_BADQACC" in r for r in summary["status_reasons"])
+
+
+def test_the_gain_filter_stops_the_chatter_of_a_noisy_tracker(fault_runs):
+    """5 mm of tracker noise makes the unfiltered K_P jump tens of N/m from one tick to the
+    next (measured over the whole transport: 108 N/m); the 20 ms filter of the bundled
+    noisy_tracker scenario brings that down tenfold and more, and the tracking stays
+    within 1 cm (claim (a))."""
+
+    def chatter(result):
+        k = np.diagonal(result.log.command.K_P, axis1=1, axis2=2)
+        return np.abs(np.diff(k, axis=0)).max()
+
+    raw, filtered = fault_runs("noise_5mm"), fault_runs("noise_5mm_filtered")
+    assert chatter(raw) > 10.0 * chatter(filtered)
+    assert chatter(filtered) < 10.0  # [N/m per tick]
+    assert filtered.summary["tracking"]["rms_position_m"]["norm"] <= 0.01
