@@ -5,14 +5,7 @@ import pytest
 import scipy.linalg
 from scipy.integrate import solve_ivp
 
-from wam_mic import (
-    InputError,
-    NotSPDError,
-    discrete_lqr_gains,
-    finite_horizon_gains,
-    lqr_gains,
-    solve_lqr,
-)
+from wam_mic import InputError, NotSPDError, lqr_gains, solve_lqr
 from wam_mic.gains import double_integrator, lqr_gains_diagonal
 from wam_mic.gains import lqr as lqr_module
 from wam_mic.gains.lqr import LQRSolver
@@ -84,53 +77,6 @@ def test_vectorised_closed_form_equals_scalar_solutions():
         K_P_ref, K_V_ref, _ = _scipy_gains(Q, np.diag(r[t]))
         np.testing.assert_allclose(k_P[t], np.diag(K_P_ref), rtol=1e-9)
         np.testing.assert_allclose(k_V[t], np.diag(K_V_ref), rtol=1e-9)
-
-
-@pytest.mark.parametrize("seed", range(4))
-def test_discrete_gains_equal_scipy_dare(seed):
-    rng = np.random.default_rng(seed)
-    Q, R, dt = _random_spd(rng, 6), _random_spd(rng, 3), 10.0 ** rng.uniform(-3, -1)
-    K_P, K_V = discrete_lqr_gains(Q, R, dt)
-    A, B = double_integrator(dt)
-    P = scipy.linalg.solve_discrete_are(A, B, Q, R)
-    K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
-    assert _rel_err(np.hstack([K_P, K_V]), K) < 1e-9
-    # Stabilising: the sampled closed loop has its poles inside the unit circle.
-    assert np.all(np.abs(np.linalg.eigvals(A - B @ K)) < 1.0)
-
-
-def test_discrete_gains_tend_to_continuous_as_dt_shrinks():
-    Q, R = np.diag([100.0, 50.0, 20.0, 1.0, 2.0, 3.0]), np.diag([0.5, 1.0, 2.0])
-    K_P, K_V = lqr_gains(Q, R)
-    dt = 1e-4
-    K_P_d, K_V_d = discrete_lqr_gains(Q * dt, R * dt, dt)
-    assert _rel_err(K_P_d, K_P) < 1e-2
-    assert _rel_err(K_V_d, K_V) < 1e-2
-
-
-def test_finite_horizon_equals_direct_recursion_and_converges_to_dare():
-    rng = np.random.default_rng(9)
-    T, dt = 60, 0.05
-    Q = np.stack([_random_spd(rng, 6) for _ in range(T)])
-    R = np.stack([_random_spd(rng, 3) for _ in range(T)])
-    K_P, K_V, P = finite_horizon_gains(Q, R, dt)
-    A, B = double_integrator(dt)
-    # Direct recursion, written independently: Joseph-free textbook form.
-    S = np.zeros((6, 6))
-    for t in reversed(range(T)):
-        G = R[t] + B.T @ S @ B
-        K = np.linalg.inv(G) @ B.T @ S @ A
-        S = Q[t] + A.T @ S @ A - A.T @ S @ B @ np.linalg.inv(G) @ B.T @ S @ A
-        np.testing.assert_allclose(np.hstack([K_P[t], K_V[t]]), K, rtol=1e-8, atol=1e-12)
-        np.testing.assert_allclose(P[t], S, rtol=1e-8, atol=1e-10)
-    assert not np.any(np.hstack([K_P[-1], K_V[-1]]))  # u_T acts after the horizon
-    # With constant penalties over a long horizon, the first gain is the stationary one.
-    Qc, Rc = np.diag([10.0, 20.0, 30.0, 1.0, 1.0, 1.0]), np.diag([1.0, 2.0, 3.0])
-    K_P, K_V, _ = finite_horizon_gains(
-        np.repeat(Qc[None], 2000, 0), np.repeat(Rc[None], 2000, 0), dt
-    )
-    K_P_inf, K_V_inf = discrete_lqr_gains(Qc, Rc, dt)
-    assert _rel_err(np.hstack([K_P[0], K_V[0]]), np.hstack([K_P_inf, K_V_inf])) < 1e-9
 
 
 @pytest.mark.parametrize(

@@ -7,8 +7,6 @@ simulation (``wam_mic.sim``, MuJoCo) are imported from their packages.
 
 from wam_mic.errors import InputError, NotFittedError, NotSPDError, WamMicError
 from wam_mic.gains import (
-    discrete_lqr_gains,
-    finite_horizon_gains,
     lqr_gains,
     lqr_gains_diagonal,
     solve_lqr,
@@ -35,8 +33,6 @@ __all__ = [
     "UncertaintyAwareParameters",
     "UncertaintyAwarePolicy",
     "WamMicError",
-    "discrete_lqr_gains",
-    "finite_horizon_gains",
     "lqr_gains",
     "lqr_gains_diagonal",
     "solve_lqr",

@@ -2,9 +2,7 @@
 
 from wam_mic.gains.lqr import (
     LQRSolution,
-    discrete_lqr_gains,
     double_integrator,
-    finite_horizon_gains,
     lqr_gains,
     lqr_gains_diagonal,
     solve_lqr,
@@ -12,9 +10,7 @@ from wam_mic.gains.lqr import (
 
 __all__ = [
     "LQRSolution",
-    "discrete_lqr_gains",
     "double_integrator",
-    "finite_horizon_gains",
     "lqr_gains",
     "lqr_gains_diagonal",
     "solve_lqr",

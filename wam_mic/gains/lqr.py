@@ -5,7 +5,10 @@ acceleration ``u`` (shape (3,), [m/s^2]); the unit mass makes ``u`` a force in [
 feedback ``u = [K_P K_V] (xi_des - xi)`` gives the stiffness ``K_P`` [N/m] and the damping
 ``K_V`` [N s/m] of a Cartesian impedance controller.
 
-Functions here take and return plain NumPy arrays.
+Only the infinite-horizon problem of Eq. (4) is solved: both policies query their gains
+point by point and hold no horizon, so the paper's finite-horizon Eq. (3) (a backward Riccati
+recursion over known ``Q_t, R_t``) has no caller here. Functions here take and return plain
+NumPy arrays.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ import numpy as np
 import scipy.linalg
 from scipy.linalg import lapack
 
-from wam_mic._validate import finite_array, positive_scalar, spd_matrix
+from wam_mic._validate import finite_array, spd_matrix
 from wam_mic.errors import InputError, NotSPDError
 
 N_DOF = 3  # Cartesian translational degrees of freedom, M in the paper
@@ -34,17 +37,10 @@ class LQRSolution(NamedTuple):
     """Riccati solution, shape (6, 6): the cost-to-go from error ``xi0`` is ``xi0' P xi0``."""
 
 
-def double_integrator(dt: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """The unit-mass double integrator ``(A, B)``, shapes (6, 6) and (6, 3).
-
-    With ``dt`` = None the continuous system of Eq. (1); with a sample time ``dt`` [s] its exact
-    zero-order-hold discretisation ``A_d = [[I, dt I], [0, I]]``, ``B_d = [[dt^2/2 I], [dt I]]``.
-    """
+def double_integrator() -> tuple[np.ndarray, np.ndarray]:
+    """The continuous unit-mass double integrator ``(A, B)`` of Eq. (1), shapes (6, 6), (6, 3)."""
     eye, zero = np.eye(N_DOF), np.zeros((N_DOF, N_DOF))
-    if dt is None:
-        return np.block([[zero, eye], [zero, zero]]), np.vstack([zero, eye])
-    dt = positive_scalar(dt, "dt")
-    return np.block([[eye, dt * eye], [zero, eye]]), np.vstack([0.5 * dt**2 * eye, dt * eye])
+    return np.block([[zero, eye], [zero, zero]]), np.vstack([zero, eye])
 
 
 def _is_diagonal(matrix: np.ndarray) -> bool:
@@ -207,63 +203,3 @@ def lqr_gains(Q, R) -> tuple[np.ndarray, np.ndarray]:
     """
     solution = solve_lqr(Q, R)
     return solution.K_P, solution.K_V
-
-
-def discrete_lqr_gains(Q, R, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Infinite-horizon discrete-time LQR gains for the double integrator sampled at ``dt`` [s].
-
-    Minimises ``sum_n xi_n' Q xi_n + u_n' R u_n`` under the zero-order-hold dynamics of
-    :func:`double_integrator`; ``Q`` (6, 6) and ``R`` (3, 3) are per-sample penalties. As
-    ``dt -> 0`` with ``Q dt`` and ``R dt`` in place of ``Q`` and ``R``, the gains tend to the
-    continuous ones of :func:`lqr_gains`.
-
-    Returns:
-        ``(K_P, K_V)``, each (3, 3).
-    """
-    Q = spd_matrix(Q, "Q", N_STATE)
-    R = spd_matrix(R, "R", N_DOF)
-    A, B = double_integrator(dt)
-    P = scipy.linalg.solve_discrete_are(A, B, Q, R)
-    K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
-    return K[:, :N_DOF], K[:, N_DOF:]
-
-
-def finite_horizon_gains(Q, R, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Finite-horizon LQR of Eq. (3) by the backward Riccati recursion, for known ``Q_t, R_t``.
-
-    Minimises ``sum_{t=1}^{T} xi_t' Q_t xi_t + u_t' R_t u_t`` under the zero-order-hold dynamics
-    ``xi_{t+1} = A_d xi_t + B_d u_t`` sampled at ``dt`` [s]. With ``P_{T+1} = 0``:
-
-        K_t = (R_t + B' P_{t+1} B)^-1 B' P_{t+1} A,    P_t = Q_t + A' P_{t+1} (A - B K_t).
-
-    The last command ``u_T`` acts after the horizon, so ``K_T = 0``: Eq. (3) charges it effort
-    and nothing else.
-
-    Args:
-        Q: state penalties, shape (T, 6, 6), each symmetric positive definite.
-        R: effort penalties, shape (T, 3, 3), each symmetric positive definite.
-        dt: sample time [s].
-
-    Returns:
-        ``(K_P, K_V, P)`` with shapes (T, 3, 3), (T, 3, 3) and (T, 6, 6).
-    """
-    Q = finite_array(Q, "Q", ndim=3)
-    R = finite_array(R, "R", ndim=3)
-    if Q.shape[0] != R.shape[0]:
-        raise InputError(f"Q, R: horizon lengths differ ({Q.shape[0]} and {R.shape[0]})")
-    if Q.shape[0] < 1:
-        raise InputError("Q: the horizon must hold at least one step")
-    for t in range(Q.shape[0]):
-        spd_matrix(Q[t], f"Q[{t}]", N_STATE)
-        spd_matrix(R[t], f"R[{t}]", N_DOF)
-    A, B = double_integrator(dt)
-    horizon = Q.shape[0]
-    K = np.zeros((horizon, N_DOF, N_STATE))
-    P = np.zeros((horizon, N_STATE, N_STATE))
-    P_next = np.zeros((N_STATE, N_STATE))
-    for t in range(horizon - 1, -1, -1):
-        K[t] = np.linalg.solve(R[t] + B.T @ P_next @ B, B.T @ P_next @ A)
-        P[t] = Q[t] + A.T @ P_next @ (A - B @ K[t])
-        P[t] = 0.5 * (P[t] + P[t].T)
-        P_next = P[t]
-    return K[:, :, :N_DOF], K[:, :, N_DOF:], P
