@@ -25,6 +25,10 @@ BUNDLED_PREFIX = "bundled:"
 """Prefix of a path relative to the bundled scenarios' folder, as outputs record it:
 ``bundled:data/transport_demo_0.npz``."""
 
+N_JOINTS = 7
+"""Joints of the WAM's MJCF, ``joint1`` .. ``joint7``, driven by ``motor1`` .. ``motor7``: the
+one definition, read by the robot layer, the controller and the scene."""
+
 _WAM_XML = Path("barrett_wam") / "wam.xml"
 
 

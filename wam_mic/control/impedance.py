@@ -40,11 +40,10 @@ from typing import Protocol
 
 import numpy as np
 
+from wam_mic.assets import N_JOINTS
 from wam_mic.errors import InputError
 from wam_mic.policy.command import ImpedanceCommand
 from wam_mic.robot.wam import operational_space
-
-N_JOINTS = 7
 
 
 class ControlMode(enum.Enum):

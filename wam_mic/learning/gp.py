@@ -267,16 +267,6 @@ class GaussianProcess:
     # -- prediction ---------------------------------------------------------------------------
 
     @property
-    def is_fitted(self) -> bool:
-        return self._X is not None
-
-    @property
-    def n_inputs(self) -> int:
-        """Input dimension D_in of the fitted data."""
-        self._require_fitted()
-        return self._X.shape[1]
-
-    @property
     def inducing_inputs(self) -> np.ndarray:
         """The training inputs the prediction uses, shape (m, D_in): all T for ``"exact"``,
         the pivots of the Nyström factor for ``"low_rank"``."""

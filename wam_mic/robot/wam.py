@@ -26,11 +26,8 @@ import pinocchio as pin
 from scipy.linalg import blas, lapack
 
 from wam_mic._validate import finite_array
-from wam_mic.assets import wam_xml_path
+from wam_mic.assets import N_JOINTS, wam_xml_path
 from wam_mic.errors import InputError
-
-N_JOINTS = 7
-"""Degrees of freedom of the arm (joints ``joint1`` .. ``joint7``)."""
 
 EE_SITE = "ee_site"
 SHOULDER_SITE = "shoulder_site"
@@ -241,11 +238,6 @@ class WamModel:
         self.shoulder_offset: np.ndarray = _frozen(limits.shoulder_offset)
         """Shoulder-frame origin in the base frame, shape (3,), [m]."""
 
-    @property
-    def n_joints(self) -> int:
-        """Number of joints, 7."""
-        return N_JOINTS
-
     def state(self, q, qd) -> RobotState:
         """Everything a torque controller needs at ``(q, qd)``, from one pass of each algorithm.
 
@@ -388,11 +380,6 @@ class WamModel:
             f"x_target: no joint solution within the limits reaches {x_target} "
             f"(pose error {np.linalg.norm(error):.2e} after {max_iter} iterations)"
         )
-
-    def joint_limit_margin(self, q) -> np.ndarray:
-        """Distance of each joint to its nearer limit, shape (7,), [rad]; negative outside."""
-        q = self._joint_vector(q, "q")
-        return np.minimum(q - self.q_min, self.q_max - q)
 
     def _placement(self, q) -> pin.SE3:
         q = self._joint_vector(q, "q")

@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 from dm_control import mjcf
 
-from wam_mic.assets import wam_xml_path
+from wam_mic.assets import N_JOINTS, wam_xml_path
 from wam_mic.errors import InputError
 from wam_mic.sim.scene.config import SceneConfig
 from wam_mic.sim.scene.human import (
@@ -30,9 +30,6 @@ from wam_mic.sim.scene.props import (
     add_pedestal,
     add_table,
 )
-
-N_JOINTS = 7
-"""Joints of the WAM: ``joint1`` .. ``joint7``, driven by ``motor1`` .. ``motor7``."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -320,8 +317,9 @@ def _resolve(
             raise InputError(f"wam_xml: the scene has no {obj.name[6:].lower()} {name!r}")
         return found
 
-    joints = [index(mujoco.mjtObj.mjOBJ_JOINT, f"{prefix}joint{i}") for i in range(1, 8)]
-    actuators = [index(mujoco.mjtObj.mjOBJ_ACTUATOR, f"{prefix}motor{i}") for i in range(1, 8)]
+    numbers = range(1, N_JOINTS + 1)
+    joints = [index(mujoco.mjtObj.mjOBJ_JOINT, f"{prefix}joint{i}") for i in numbers]
+    actuators = [index(mujoco.mjtObj.mjOBJ_ACTUATOR, f"{prefix}motor{i}") for i in numbers]
     ee_site = index(mujoco.mjtObj.mjOBJ_SITE, prefix + "ee_site")
     shoulder_site = index(mujoco.mjtObj.mjOBJ_SITE, prefix + "shoulder_site")
     hand_body = index(mujoco.mjtObj.mjOBJ_BODY, HAND)
