@@ -42,7 +42,7 @@ import numpy as np
 
 from wam_mic.assets import N_JOINTS
 from wam_mic.errors import InputError
-from wam_mic.policy.command import ImpedanceCommand
+from wam_mic.policy.command import ImpedanceCommand, impedance_force
 from wam_mic.robot.wam import operational_space
 
 
@@ -211,7 +211,9 @@ class ImpedanceController:
     def _torques(self, q, qd, state: ArmState, command: ImpedanceCommand) -> ControlOutput:
         c = self.config
         J = state.J
-        u = command.K_P.dot(command.x_des - state.x) + command.K_V.dot(command.xd_des - state.xd)
+        u = impedance_force(
+            command.K_P, command.K_V, command.x_des, command.xd_des, state.x, state.xd
+        )
         Lambda, M_inv_JT = operational_space(J, state.M, c.singular_damping)
         omega = J[3:].dot(qd)
         e_rot = rotation_error(self.R_ref, state.R)

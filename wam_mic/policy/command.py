@@ -61,6 +61,19 @@ class ImpedanceCommand:
         """Impedance force ``F = K_P (x_des - x) + K_V (xd_des - xd)``, shape (3,) [N] (or
         (M, 3) for a batch), for the EE position ``x`` [m] and velocity ``xd`` [m/s]."""
         x, xd = np.asarray(x, dtype=float), np.asarray(xd, dtype=float)
-        return np.einsum("...ij,...j->...i", self.K_P, self.x_des - x) + np.einsum(
-            "...ij,...j->...i", self.K_V, self.xd_des - xd
-        )
+        return impedance_force(self.K_P, self.K_V, self.x_des, self.xd_des, x, xd)
+
+
+def impedance_force(K_P, K_V, x_des, xd_des, x, xd) -> np.ndarray:
+    """The impedance law of Eq. (2), ``F = K_P (x_des - x) + K_V (xd_des - xd)``.
+
+    The one place it is written: :meth:`ImpedanceCommand.force`, the WAM's controller and the
+    unit mass call it. Plain float arrays, unchecked: ``K_P`` [N/m] and ``K_V`` [N s/m] of shape
+    (3, 3), the rest (3,) [m], [m/s], give (3,) [N] (per unit mass [m/s^2]); any of them with
+    leading batch axes broadcast. One command costs two ``A.dot(b)``, the cheapest NumPy call
+    at this size (the controller's and the unit mass's 1 kHz step).
+    """
+    e, ed = x_des - x, xd_des - xd
+    if K_P.ndim == 2 and e.ndim == 1:
+        return K_P.dot(e) + K_V.dot(ed)
+    return np.einsum("...ij,...j->...i", K_P, e) + np.einsum("...ij,...j->...i", K_V, ed)

@@ -8,7 +8,7 @@ import numpy as np
 
 from wam_mic._validate import finite_array, positive_scalar
 from wam_mic.errors import InputError
-from wam_mic.policy.command import ImpedanceCommand
+from wam_mic.policy.command import ImpedanceCommand, impedance_force
 from wam_mic.safety.passivity import GainShaper
 from wam_mic.sim.log import TickLog
 from wam_mic.sim.playback import ForcePulse, HandPlayback, pulse_forces
@@ -76,7 +76,7 @@ def simulate_pointmass(
         if shaper is not None:
             applied = shaper(command[n], x[n], xd[n])
             K_P[n], K_V[n] = applied.K_P, applied.K_V
-        u[n] = K_P[n] @ (x_des[n] - x[n]) + K_V[n] @ (xd_des[n] - xd[n])
+        u[n] = impedance_force(K_P[n], K_V[n], x_des[n], xd_des[n], x[n], xd[n])
         if n + 1 < len(time):
             a = u[n] + f_ext[n]
             x[n + 1] = x[n] + dt * xd[n] + 0.5 * dt**2 * a
