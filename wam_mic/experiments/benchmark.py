@@ -30,9 +30,10 @@ from collections.abc import Callable
 import numpy as np
 import scipy.linalg
 
+from wam_mic.demos.synthetic import DEMONSTRATED_POINT
 from wam_mic.gains.lqr import double_integrator, lqr_gains
 
-PROBE_ORIGIN = np.array([0.9162, 0.1053, -0.1760])
+PROBE_ORIGIN = DEMONSTRATED_POINT
 """A demonstrated hand position [m]; p_k = PROBE_ORIGIN - d_k e_1, d = 0.1, 0.2, 0.5 m."""
 
 

@@ -21,18 +21,19 @@ from wam_mic.errors import InputError
 from wam_mic.experiments import metrics
 from wam_mic.experiments.scenario import Scenario
 from wam_mic.policy.command import ImpedanceCommand
-from wam_mic.policy.gmr_mic import GMRParameters, GMRPolicy
+from wam_mic.policy.gmr_mic import GMRPolicy
 from wam_mic.policy.multirate import SampledPolicy
 from wam_mic.policy.tracking_loss import TrackingLossGuard
-from wam_mic.policy.uncertainty_aware import UncertaintyAwareParameters, UncertaintyAwarePolicy
+from wam_mic.policy.uncertainty_aware import UncertaintyAwarePolicy
 from wam_mic.safety.passivity import GainShaper
 from wam_mic.sensing import Outlier, Tracker, Window
 from wam_mic.sim.log import TickLog
-from wam_mic.sim.playback import ForcePulse, HandPlayback
+from wam_mic.sim.playback import HandPlayback
 from wam_mic.sim.pointmass import simulate_pointmass
 
 if TYPE_CHECKING:
     from wam_mic.sim.scene import Scene
+    from wam_mic.sim.wam import Monitor
 
 Progress = Callable[[float], None]
 """Called with the fraction of the run done, in [0, 1]."""
@@ -88,23 +89,13 @@ def probe_points(scenario: Scenario) -> np.ndarray:
 
 def gp_policy(scenario: Scenario, demos) -> UncertaintyAwarePolicy:
     """The proposed policy, fitted on the first ``demonstrations.gp_uses`` demonstrations."""
-    p = scenario.policy
-    parameters = UncertaintyAwareParameters(
-        lambda_R=p.lambda_R,
-        lambda_E=p.lambda_E,
-        length_scale=p.length_scale,
-        signal_variance=p.signal_variance,
-        noise_variance=p.noise_variance,
-        mean=p.mean,
-        gp_method=p.gp_method,
-    )
     used = demos[: scenario.demonstrations.gp_uses]
-    policy = UncertaintyAwarePolicy(parameters)
+    policy = UncertaintyAwarePolicy(scenario.policy.gp_parameters())
     return policy.fit(
         np.vstack([d.hand for d in used]),
         np.vstack([d.x for d in used]),
         np.vstack([d.xd for d in used]),
-        optimize=p.optimize,
+        optimize=scenario.policy.optimize,
     )
 
 
@@ -117,13 +108,12 @@ def gmm_policy(scenario: Scenario, demos, gp: UncertaintyAwarePolicy | None = No
     gp = gp or gp_policy(scenario, demos)
     used = demos[: scenario.demonstrations.gp_uses]
     _, R_t = gp.penalties(np.vstack([d.hand for d in used]))
-    p = scenario.policy
-    baseline = GMRPolicy(GMRParameters(lambda_R=p.lambda_R, lambda_E=p.lambda_E))
+    baseline = GMRPolicy(scenario.policy.gmr_parameters())
     return baseline.fit(
         [d.hand for d in demos],
         [d.x for d in demos],
         [d.xd for d in demos],
-        n_components=p.n_components,
+        n_components=scenario.policy.n_components,
         seed=scenario.seed,
         R=R_t.mean(axis=0),
     )
@@ -238,7 +228,7 @@ def run(
     *,
     seed: int | None = None,
     progress: Progress | None = None,
-    monitor=None,
+    monitor: Monitor | None = None,
     planned: Callable[[float, int], None] | None = None,
     max_ticks: int | None = MAX_TICKS,
 ) -> RunResult:
@@ -264,7 +254,7 @@ def run(
         gp = gp_policy(scenario, demos)
         policy = gmm_policy(scenario, demos, gp)
     hand = _hand(scenario, reference, points)
-    pulses = [ForcePulse(p.start, p.duration, np.asarray(p.force)) for p in scenario.perturbations]
+    pulses = [p.pulse() for p in scenario.perturbations]
     dt = scenario.plant.dt
     duration = hand.duration if scenario.duration is None else scenario.duration
     _check_fits(scenario, duration, dt, max_ticks)
@@ -299,14 +289,16 @@ def run(
                 shaper=shaper,
             )
             return log, guarded, shaper
-        from wam_mic.control.impedance import ControlMode
+        from wam_mic.control.impedance import ControllerConfig, ControlMode
         from wam_mic.sim.wam import WamRunConfig, simulate_wam
 
         log = simulate_wam(
             sampled,
             hand,
             scene=scene,
-            config=WamRunConfig(mode=ControlMode(scenario.plant.compensation)),
+            config=WamRunConfig(
+                controller=ControllerConfig(mode=ControlMode(scenario.plant.compensation))
+            ),
             duration=duration,
             perturbations=pulses,
             progress=progress,
@@ -407,8 +399,7 @@ def write_outputs(result: RunResult, out_dir: str | os.PathLike) -> Path:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     _write_atomic(out_dir / "scenario.toml", result.scenario.to_toml(out_dir))
-    summary = json.dumps(result.summary, indent=2, default=_jsonable) + "\n"
-    _write_atomic(out_dir / "summary.json", summary)
+    _write_atomic(out_dir / "summary.json", summary_json(result.summary))
     return out_dir
 
 
@@ -416,6 +407,16 @@ def _write_atomic(path: Path, text: str) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(text, encoding="utf-8")
     os.replace(tmp, path)
+
+
+def summary_json(summary: dict) -> str:
+    """``summary`` as ``summary.json`` holds it: indented JSON, NumPy arrays and scalars as
+    lists and numbers, paths as strings; what the recording shows too.
+
+    Raises:
+        TypeError: a value of any other type (a bug: a summary holds nothing else).
+    """
+    return json.dumps(summary, indent=2, default=_jsonable) + "\n"
 
 
 def _jsonable(value):

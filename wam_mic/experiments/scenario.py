@@ -17,11 +17,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, get_args, get_origin, get_type_hints
 
+import numpy as np
 import tomli_w
 
 from wam_mic.assets import SCENARIOS_ENV, bundled_dir, portable_path, resolve_path, scenario_dirs
+from wam_mic.demos.synthetic import DEMONSTRATED_POINT
 from wam_mic.errors import InputError
+from wam_mic.policy.gmr_mic import GMRParameters
+from wam_mic.policy.uncertainty_aware import UncertaintyAwareParameters
 from wam_mic.safety.passivity import SafetyConfig
+from wam_mic.sim.playback import ForcePulse
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -86,6 +91,18 @@ class PolicyConfig:
     ``xd_des`` (:class:`wam_mic.policy.multirate.SampledPolicy`). 1000 Hz with a 1 ms tick
     queries every tick, as the paper."""
 
+    def gp_parameters(self) -> UncertaintyAwareParameters:
+        """The proposed policy's parameters: every field of
+        :class:`~wam_mic.policy.UncertaintyAwareParameters`, which this holds under the same
+        names (``gp_method``'s default differs: ``"low_rank"`` here, ``"exact"`` there)."""
+        names = [f.name for f in dataclasses.fields(UncertaintyAwareParameters)]
+        return UncertaintyAwareParameters(**{name: getattr(self, name) for name in names})
+
+    def gmr_parameters(self) -> GMRParameters:
+        """The GMM/GMR baseline's parameters: the effort weights; EM's settings are left at
+        :class:`~wam_mic.policy.GMRParameters`' defaults."""
+        return GMRParameters(lambda_R=self.lambda_R, lambda_E=self.lambda_E)
+
 
 @dataclass(frozen=True)
 class DemonstrationsConfig:
@@ -122,6 +139,10 @@ class PerturbationConfig:
     """Length, [s]."""
     force: tuple[float, float, float] = (-50.0, -50.0, -50.0)
     """Force in the task frame, [N]."""
+
+    def pulse(self) -> ForcePulse:
+        """The pulse a simulation applies (:class:`~wam_mic.sim.playback.ForcePulse`)."""
+        return ForcePulse(self.start, self.duration, np.asarray(self.force))
 
 
 @dataclass(frozen=True)
@@ -170,8 +191,13 @@ class SensorConfig:
 class UncertaintyConfig:
     """Where the gains are probed away from the data (Sec. IV-C, Fig. 7)."""
 
-    origin: tuple[float, float, float] = (0.9162, 0.1053, -0.1760)
-    """A demonstrated hand position, [m]."""
+    origin: tuple[float, float, float] = (
+        float(DEMONSTRATED_POINT[0]),
+        float(DEMONSTRATED_POINT[1]),
+        float(DEMONSTRATED_POINT[2]),
+    )
+    """A demonstrated hand position, [m]: by default the synthetic demonstrations'
+    :data:`~wam_mic.demos.DEMONSTRATED_POINT`."""
     direction: tuple[float, float, float] = (-1.0, 0.0, 0.0)
     """Direction of the probe points from ``origin`` (normalised), the paper's -x1."""
     distances: tuple[float, ...] = (0.1, 0.2, 0.5)

@@ -12,6 +12,7 @@ follows as a second recording (``stream``), with every logged tick.
 from __future__ import annotations
 
 import uuid
+from typing import TYPE_CHECKING
 
 import numpy as np
 import rerun as rr
@@ -38,9 +39,17 @@ from wam_mic.review.entities import (
 )
 from wam_mic.review.recording import body_pose, stiffness_ellipsoids
 
+if TYPE_CHECKING:
+    import mujoco
+
+    from wam_mic.policy.command import ImpedanceCommand
+    from wam_mic.robot.wam import RobotState
+    from wam_mic.sim.scene import Scene
+
 
 class LiveStream:
-    """Sends a running WAM simulation to a viewer listening at ``url``.
+    """Sends a running WAM simulation to a viewer listening at ``url``: a
+    :class:`wam_mic.sim.wam.Monitor`.
 
     Args:
         url: the viewer's gRPC address (``Viewer.grpc_url``).
@@ -56,7 +65,7 @@ class LiveStream:
         self.recording.send_recording_name(f"{name} (live)")
         self._moving: list[tuple[int, str]] = []
 
-    def start(self, scene, data) -> None:
+    def start(self, scene: Scene, data: mujoco.MjData) -> None:
         """Log what does not move, once, from the reset ``data`` of ``scene``."""
         import mujoco
 
@@ -96,7 +105,15 @@ class LiveStream:
                 path, rr.SeriesLines(names=list(AXES), colors=list(AXIS_COLORS)), static=True
             )
 
-    def sample(self, t: float, scene, data, state, command, hand) -> None:
+    def sample(
+        self,
+        t: float,
+        scene: Scene,
+        data: mujoco.MjData,
+        state: RobotState,
+        command: ImpedanceCommand,
+        hand: np.ndarray,
+    ) -> None:
         """Log one sample at simulated time ``t`` [s]: ``state`` is the arm's
         :class:`~wam_mic.robot.RobotState`, ``command`` the policy's, ``hand`` (3,) [m]."""
         recording = self.recording

@@ -44,7 +44,6 @@ and the first tick after it (so the arrow appears and disappears when the force 
 
 from __future__ import annotations
 
-import json
 import math
 import numbers
 import os
@@ -58,6 +57,7 @@ import rerun.blueprint as rrb
 from scipy.spatial.transform import Rotation
 
 from wam_mic.errors import InputError
+from wam_mic.experiments.run import RunResult, summary_json
 from wam_mic.review.entities import (
     AXES,
     AXIS_COLORS,
@@ -100,7 +100,6 @@ from wam_mic.review.entities import (
 )
 
 if TYPE_CHECKING:
-    from wam_mic.experiments.run import RunResult
     from wam_mic.review.video import Video
     from wam_mic.sim.log import TickLog
     from wam_mic.sim.scene import Scene
@@ -242,7 +241,7 @@ def log_run(
     recording.log(
         SUMMARY,
         rr.TextDocument(
-            "```json\n" + json.dumps(result.summary, indent=2, default=_jsonable) + "\n```",
+            "```json\n" + summary_json(result.summary) + "```",
             media_type=rr.MediaType.MARKDOWN,
         ),
         static=True,
@@ -441,14 +440,6 @@ def _log_series(recording, log, ticks, index) -> None:
         tau = log.tau[ticks]
         _series(recording, JOINT_TORQUE, index, tau, joints, JOINT_COLORS)
         _series(recording, JOINT_TORQUE_RATIO, index, tau / log.tau_max, joints, JOINT_COLORS)
-
-
-def _jsonable(value):
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    return str(value)
 
 
 def new_recording() -> rr.RecordingStream:

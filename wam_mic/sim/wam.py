@@ -11,14 +11,15 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import mujoco
 import numpy as np
 
-from wam_mic.control.impedance import ControllerConfig, ControlMode, ImpedanceController
+from wam_mic.control.impedance import ControllerConfig, ImpedanceController
 from wam_mic.errors import InputError
 from wam_mic.policy.command import ImpedanceCommand
-from wam_mic.robot.wam import WamModel
+from wam_mic.robot.wam import RobotState, WamModel
 from wam_mic.safety.passivity import GainShaper
 from wam_mic.sim.log import TickLog
 from wam_mic.sim.playback import ForcePulse, HandPlayback, pulse_forces
@@ -27,14 +28,36 @@ from wam_mic.sim.scene import Scene, SceneConfig, build_scene
 Policy = Callable[[np.ndarray], ImpedanceCommand]
 
 
+class Monitor(Protocol):
+    """What watches a run as it goes (:class:`wam_mic.review.live.LiveStream` is one)."""
+
+    period: float
+    """Simulated time between samples, [s]."""
+
+    def start(self, scene: Scene, data: mujoco.MjData) -> None:
+        """Called once, after the reset, with the simulation's own ``data`` (read only)."""
+
+    def sample(
+        self,
+        t: float,
+        scene: Scene,
+        data: mujoco.MjData,
+        state: RobotState,
+        command: ImpedanceCommand,
+        hand: np.ndarray,
+    ) -> None:
+        """Called every ``period`` after the tick's ``mj_step``: its time ``t`` [s], the
+        simulation's ``data`` (read only), the arm's state and the command of that tick, and
+        the true hand (3,) [m]."""
+
+
 @dataclass(frozen=True)
 class WamRunConfig:
     """Settings of :func:`simulate_wam`."""
 
-    mode: ControlMode = ControlMode.UNIT_MASS
-    """Dynamics compensation of the controller."""
     controller: ControllerConfig = field(default_factory=ControllerConfig)
-    """Orientation, posture and limit gains (its ``mode`` and ``payload_force`` are set here)."""
+    """The controller's dynamics compensation (``mode``), orientation, posture and limit gains;
+    its ``payload_force`` is set from the scene (``compensate_bag``)."""
     compensate_bag: bool = True
     """Feed forward the bag's weight share at the EE: half of it when the human holds the other
     handle (the bag hangs midway between the handles, so each carries half at rest), all of it
@@ -90,7 +113,7 @@ def simulate_wam(
     duration: float | None = None,
     perturbations: Sequence[ForcePulse] = (),
     progress: Callable[[float], None] | None = None,
-    monitor=None,
+    monitor: Monitor | None = None,
     tracked: np.ndarray | None = None,
     shaper: GainShaper | None = None,
 ) -> TickLog:
@@ -143,7 +166,7 @@ def simulate_wam(
         robot,
         q0,
         R_ref,
-        dataclasses.replace(config.controller, mode=config.mode),
+        config.controller,
         compensate_bag=config.compensate_bag,
     )
 
