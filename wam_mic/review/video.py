@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import io
 import os
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -20,6 +19,7 @@ import numpy as np
 
 from wam_mic.errors import InputError
 from wam_mic.review.entities import nearest_ticks, replay
+from wam_mic.sim import gl
 
 if TYPE_CHECKING:
     from wam_mic.experiments.run import RunResult
@@ -141,10 +141,7 @@ def _gl_context_class():
     imported: whichever module imported it first (with GLFW, its default) would otherwise
     leave a headless process unable to render.
     """
-    headless = sys.platform.startswith("linux") and not (
-        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
-    )
-    if headless or os.environ.get("MUJOCO_GL", "").lower() == "egl":
+    if gl.use_egl():
         from mujoco.egl import GLContext
     else:
         from mujoco.rendering.classic.gl_context import GLContext

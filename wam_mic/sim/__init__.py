@@ -1,8 +1,9 @@
 """Simulation: the paper's unit-mass end-effector, and the Barrett WAM in MuJoCo.
 
-``pointmass``, ``playback`` and ``log`` need neither MuJoCo nor Pinocchio; ``scene`` (MuJoCo,
-dm_control.mjcf), ``wam`` (the physics loop) and ``teaching`` (recording demonstrations) do,
-and are imported on first use of their names, so a unit-mass run never loads them.
+``pointmass``, ``playback``, ``log`` and ``gl`` (which OpenGL backend renders) need neither
+MuJoCo nor Pinocchio; ``scene`` (MuJoCo, dm_control.mjcf), ``wam`` (the physics loop) and
+``teaching`` (recording demonstrations) do, and are imported on first use of their names, so
+a unit-mass run never loads them.
 """
 
 import importlib

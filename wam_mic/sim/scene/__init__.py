@@ -7,9 +7,11 @@ bag, the human's hand) and ``human`` (the rest of the human, visual only, posed 
 
 import os
 
-# dm_control picks its OpenGL backend at import and warns when GLFW finds no display; on a
-# headless machine EGL is the backend that works, so choose it before the import.
-if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+from wam_mic.sim import gl
+
+# dm_control picks its OpenGL backend once, at import, and warns when GLFW finds no display:
+# choose EGL where it is the backend that works before build imports dm_control.
+if "MUJOCO_GL" not in os.environ and gl.use_egl():
     os.environ["MUJOCO_GL"] = "egl"
 
 from wam_mic.sim.scene.build import N_JOINTS, Scene, build_scene
