@@ -331,6 +331,12 @@ def _jsonable(value):
 
 def _failed(task: Task, exc: BaseException) -> Outcome:
     message = " ".join(f"{type(exc).__name__}: {exc}".split())
+    if isinstance(exc, BrokenProcessPool):
+        message = (
+            "a worker process died while this variant was running or queued (a crash, or a "
+            "script that starts a sweep outside `if __name__ == '__main__':`, which spawned "
+            f"workers re-run); {message}"
+        )
     return Outcome(task.hash, "error", 0.0, None, message)
 
 
@@ -344,8 +350,7 @@ def _local(tasks: list[Task], bundle: Bundle, workers: int) -> Iterator[Outcome]
         return ProcessPoolExecutor(
             max_workers=min(workers, len(tasks)),
             mp_context=context,
-            initializer=worker.initialise_pool_worker,
-            initargs=(bundle,),
+            initializer=worker.initialise,
         )
 
     pool = new_pool()
@@ -356,12 +361,16 @@ def _local(tasks: list[Task], bundle: Bundle, workers: int) -> Iterator[Outcome]
         while queue or running:
             while queue and len(running) < 2 * workers:  # a short queue: quick to stop
                 task = queue.pop()
+                # Each task carries its demonstrations: through the pool's queue, whose
+                # feeder notices a dead worker, not through spawn's pipe, on which a large
+                # initializer argument blocks forever when a worker dies starting up.
+                needed = {sha: bundle[sha] for _, sha in task.demonstrations}
                 try:
-                    running[pool.submit(worker.run_pool_task, task)] = task
+                    running[pool.submit(worker.run_task, task, needed)] = task
                 except BrokenProcessPool:  # a worker died (and took the pool): a new pool
                     pool.shutdown(wait=False, cancel_futures=True)
                     pool = new_pool()
-                    running[pool.submit(worker.run_pool_task, task)] = task
+                    running[pool.submit(worker.run_task, task, needed)] = task
             done, _ = wait(running, return_when=FIRST_COMPLETED)
             for future in done:
                 task = running.pop(future)

@@ -66,11 +66,13 @@ def _key(value: Any) -> Any:
 
 
 def _groups(columns: list[str]) -> dict[str, list[str]]:
-    """Metric columns grouped by their path without a trailing axis (x1, x2, x3, norm)."""
+    """Metric columns grouped by their path without a trailing axis (x1, x2, x3, norm) or
+    list index (a joint)."""
     groups: dict[str, list[str]] = {}
     for column in columns:
         head, _, tail = column.rpartition(".")
-        groups.setdefault(head if head and tail in _COMPONENTS else column, []).append(column)
+        member = head and (tail in _COMPONENTS or tail.isdigit())
+        groups.setdefault(head if member else column, []).append(column)
     return groups
 
 
@@ -106,14 +108,18 @@ def line_figure(
     rows, metric_columns: list[str], x: PlotAxis, categorical: list[PlotAxis]
 ) -> Figure:
     """Each of ``metric_columns`` against ``x`` (a panel each), a line per combination."""
-    figure = _figure(3.6 * len(metric_columns) + (2.6 if categorical else 0.6), 3.4)
-    panels = figure.subplots(1, len(metric_columns), squeeze=False)[0]
+    columns = min(len(metric_columns), 4)
+    rows_of_panels = -(-len(metric_columns) // columns)
+    figure = _figure(3.6 * columns + (2.6 if categorical else 0.6), 3.2 * rows_of_panels)
+    panels = figure.subplots(rows_of_panels, columns, squeeze=False).ravel()
+    for spare in panels[len(metric_columns) :]:
+        spare.set_visible(False)
     combinations = _combinations(rows, categorical)
     first = [c[0] for c in combinations] if categorical else [None]
     colours = {value: f"C{i % 10}" for i, value in enumerate(dict.fromkeys(map(_key, first)))}
     others = dict.fromkeys(c[1:] for c in combinations)  # the other axes' values: a style
     styles = {key: _STYLES[i % len(_STYLES)] for i, key in enumerate(others)}
-    for panel, column in zip(panels, metric_columns, strict=True):
+    for panel, column in zip(panels, metric_columns, strict=False):
         for combination in combinations:
             chosen = [r for r in rows if tuple(r.get(a.column) for a in categorical) == combination]
             xs = sorted({r[x.column] for r in chosen if isinstance(r.get(x.column), int | float)})

@@ -1,7 +1,8 @@
 """One variant run in a worker process, from data alone: no path of the driver's machine.
 
 A :class:`Task` carries the resolved scenario as TOML text and names its demonstrations by
-SHA-256; the :data:`Bundle` (sent once per worker) carries their bytes. The worker writes
+SHA-256; the :data:`Bundle` carries their bytes (with each task on the local pool, once
+through the object store on Ray). The worker writes
 them into a folder of its own, points the scenario at them, runs it and returns an
 :class:`Outcome`: the summary, or the error, and (with recordings) the review files' bytes.
 The same function serves every backend, so the results do not depend on which one ran them.
@@ -149,18 +150,3 @@ def _review_files(result, rate: float) -> dict[str, bytes]:
             for path in sorted(folder.rglob("*"))
             if path.is_file()
         }
-
-
-_bundle: Bundle = {}
-
-
-def initialise_pool_worker(bundle: Bundle) -> None:
-    """``ProcessPoolExecutor`` initializer: keep the demonstrations, then :func:`initialise`."""
-    global _bundle
-    _bundle = bundle
-    initialise()
-
-
-def run_pool_task(task: Task) -> Outcome:
-    """:func:`run_task` with the bundle the pool worker was initialised with."""
-    return run_task(task, _bundle)
