@@ -27,6 +27,11 @@ from wam_mic.demos.format import Demonstration
 DEMONSTRATED_POINT = np.array([0.9162, 0.1053, -0.1760])
 """The demonstrated hand position [m] from which p1, p2, p3 lie 0.1, 0.2, 0.5 m along -x1."""
 
+HANDLE_SPAN = 0.37
+"""Distance [m] between the bag's two grip points, the robot's and the human's: the
+demonstrations' hand-to-EE offset along x1, and the simulated bag's
+(:attr:`wam_mic.sim.scene.SceneConfig.handle_span`)."""
+
 
 @dataclass(frozen=True)
 class BagCarryingScript:
@@ -44,7 +49,7 @@ class BagCarryingScript:
     """Start and end of the carry (minimum-jerk)."""
     duration: float = 8.0
     """Length of the demonstration."""
-    ee_offset: tuple[float, float, float] = (-0.37, 0.0, 0.0)
+    ee_offset: tuple[float, float, float] = (-HANDLE_SPAN, 0.0, 0.0)
     """EE position minus hand position: the span of the bag between its handles."""
     ee_lag: float = 0.04
     """Delay with which the EE, pulled through the bag, follows the hand."""

@@ -11,7 +11,7 @@ from dm_control import mjcf
 
 from wam_mic.assets import N_JOINTS, wam_xml_path
 from wam_mic.errors import InputError
-from wam_mic.sim.scene.config import SceneConfig
+from wam_mic.sim.scene.config import SHOULDER_OFFSET, SceneConfig
 from wam_mic.sim.scene.human import (
     HumanRig,
     RigSpec,
@@ -331,6 +331,11 @@ def _resolve(
     origin = data.site_xpos[shoulder_site].copy()
     if not np.allclose(data.site_xmat[shoulder_site], np.eye(3).ravel(), atol=1e-9):
         raise InputError("wam_xml: shoulder_site is rotated relative to the world")
+    if abs(origin[2] - config.task_frame_height) > 1e-9:
+        raise InputError(
+            f"wam_xml: shoulder_site is {origin[2] - config.mount_height:.6g} m above the "
+            f"mounting face; the scene places its props for {SHOULDER_OFFSET} m"
+        )
 
     human = None
     if rig_spec is not None:

@@ -6,10 +6,17 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from wam_mic.demos.synthetic import HANDLE_SPAN
 from wam_mic.errors import InputError
 
 SHOULDER_OFFSET = 0.346
-"""Height [m] of the WAM's DH frame 0 (the task frame) above its base mounting face."""
+"""Height [m] of the WAM's DH frame 0 (the task frame) above its base mounting face.
+
+The MJCF's ``shoulder_site`` holds the same number, and the compiled scene's
+``task_frame_origin`` is read from that site; this copy exists because the props are placed
+and the table's height is checked from the config alone, before any MJCF is compiled.
+:func:`build_scene` raises if a ``wam_xml`` puts its shoulder elsewhere, so the two cannot
+silently disagree."""
 
 
 @dataclass(frozen=True)
@@ -31,7 +38,7 @@ class SceneConfig:
     """Mass of the bag [kg] (the paper's "load with low mass")."""
     bag_size: tuple[float, float, float] = (0.30, 0.14, 0.20)
     """Length (along the handles), width and height [m] of the bag's box."""
-    handle_span: float = 0.37
+    handle_span: float = HANDLE_SPAN
     """Distance [m] between the two grip points: the demonstration's EE-to-hand offset."""
     handle_drop: float = 0.06
     """Height [m] of the grip points above the top of the bag's box."""
@@ -48,7 +55,13 @@ class SceneConfig:
     """``solimp`` (d0, dwidth, width [m]) of the handle constraints: impedance 0.95 at zero
     violation, rising to 0.99 within 1 mm, stiffer than MuJoCo's default (0.9, 0.95)."""
     carry_end_task: tuple[float, float, float] = (0.92, 0.42, -0.18)
-    """Hand position where the demonstrated carry ends; the table is placed under the bag there."""
+    """Hand position where the demonstrated carry ends; the table is placed under the bag there.
+
+    A number of the scene's own, not derived from :mod:`wam_mic.demos.synthetic`: no
+    demonstration ends at a scripted point (each is shifted so that its hand passes
+    :data:`~wam_mic.demos.DEMONSTRATED_POINT`, so it ends where its draw takes it: the bundled
+    ones at x1 0.911-0.928, x2 0.414-0.425, x3 -0.184 to -0.174). This is their end to the
+    centimetre, which ``table_clearance`` covers."""
     table_clearance: float = 0.04
     """Gap [m] between the bag's bottom at the carry's end and the table top, which covers the
     demonstrations' variability in lift height (3 % of 0.27 m per standard deviation)."""
