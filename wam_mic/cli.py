@@ -69,6 +69,10 @@ def _parser() -> argparse.ArgumentParser:
         help="lift the bound on ticks and log memory (see wam_mic.experiments.run.MAX_TICKS)",
     )
 
+    from wam_mic.sweeps.cli import add_parser as add_sweep_parser
+
+    add_sweep_parser(commands)
+
     view = commands.add_parser("view", help="open a recording in the Rerun viewer")
     view.add_argument("path", type=Path, metavar="PATH", help="a recording.rrd")
     view.add_argument(
@@ -240,6 +244,12 @@ def _demos(args) -> int:
     return EXIT_OK
 
 
+def _sweep(args) -> int:
+    from wam_mic.sweeps.cli import run_sweep_command
+
+    return run_sweep_command(args)
+
+
 def _view(args) -> int:
     from wam_mic.review import view
 
@@ -252,7 +262,8 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
-        return {"run": _run, "list": _list, "demos": _demos, "view": _view}[args.command](args)
+        commands = {"run": _run, "list": _list, "demos": _demos, "view": _view, "sweep": _sweep}
+        return commands[args.command](args)
     except InputError as exc:
         print(f"wam-mic: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
