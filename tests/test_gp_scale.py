@@ -192,6 +192,31 @@ def test_low_rank_single_queries_equal_the_batch():
     assert np.ndim(mean) == np.ndim(variance) == 0
 
 
+@pytest.mark.parametrize("method", ["exact", "low_rank"])
+def test_unchecked_single_query_is_the_checked_one_bit_for_bit(method):
+    # GaussianProcess.predict_one and UncertaintyAwarePolicy.command_one, the 1 kHz loop's
+    # unchecked path, against predict and the checked policy call (a list takes that path).
+    hand, x, xd = _random_curve(2, T=300)
+    policy = UncertaintyAwarePolicy(gp_method=method).fit(hand, x, xd)
+    far = hand.mean(axis=0) + np.array([5.0, 0.0, 0.0])
+    for query in [*hand[::29], *_probes(hand[120]), far]:
+        mean, variance = policy.gp.predict(query)
+        fast_mean, fast_variance = policy.gp.predict_one(query)
+        np.testing.assert_array_equal(fast_mean, mean)
+        np.testing.assert_array_equal(np.full(6, fast_variance), variance)
+        checked, fast = policy(list(query)), policy(query)
+        for name in ("x_des", "xd_des", "K_P", "K_V", "variance", "energy"):
+            np.testing.assert_array_equal(getattr(fast, name), getattr(checked, name))
+            np.testing.assert_array_equal(
+                getattr(policy.command_one(query), name), getattr(checked, name)
+            )
+    # A bad single query still takes the checked path, and raises.
+    with pytest.raises(InputError, match="query"):
+        policy(np.array([np.nan, 0.0, 0.0]))
+    with pytest.raises(InputError, match="query"):
+        policy(np.zeros(2))
+
+
 def test_unchecked_diagonal_gains_equal_the_checked_ones():
     rng = np.random.default_rng(5)
     q_pos, q_vel, r = rng.uniform(0.1, 1e5, size=(3, 7, 3))

@@ -302,25 +302,49 @@ class GaussianProcess:
             raise InputError(
                 f"query: expected input dimension {self._X.shape[1]}, got {X.shape[-1]}"
             )
-        floor = 1e-12 * self.signal_variance
-        D_out = self._prior_mean.shape[0]
         if single and self._low_rank is not None:
-            mean, variance = self._low_rank.predict_one(X, self.length_scale, self.signal_variance)
-            mean = self._prior_mean + mean
-            variance = np.full(D_out, max(variance, floor))
-            return (mean[0], variance[0]) if self._single_output else (mean, variance)
+            mean, variance = self.predict_one(X)
+            if self._single_output:
+                return mean[0], np.float64(variance)
+            return mean, np.full(mean.shape[0], variance)
         X = np.atleast_2d(X)
         if self._low_rank is not None:
             mean, variance = self._low_rank.predict(X, self.length_scale, self.signal_variance)
             mean = self._prior_mean + mean
+            variance = np.maximum(variance, 1e-12 * self.signal_variance)
         else:
-            k_star = self._kernel(X, self._X, self.length_scale, self.signal_variance)  # (M, T)
-            mean = self._prior_mean + k_star @ self._alpha
-            v = scipy.linalg.solve_triangular(self._L, k_star.T, lower=True, check_finite=False)
-            variance = self.signal_variance - np.einsum("tm,tm->m", v, v)
-        variance = np.broadcast_to(np.maximum(variance, floor)[:, None], mean.shape).copy()
+            mean, variance = self._exact_batch(X)
+        variance = np.broadcast_to(variance[:, None], mean.shape).copy()
         if self._single_output:
             mean, variance = mean[:, 0], variance[:, 0]
         if single:
             return mean[0], variance[0]
         return mean, variance
+
+    def _exact_batch(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The exact GP's mean (M, D_out) and floored variance (M,) at queries X (M, D_in)."""
+        k_star = self._kernel(X, self._X, self.length_scale, self.signal_variance)  # (M, T)
+        mean = self._prior_mean + k_star @ self._alpha
+        v = scipy.linalg.solve_triangular(self._L, k_star.T, lower=True, check_finite=False)
+        variance = self.signal_variance - np.einsum("tm,tm->m", v, v)
+        return mean, np.maximum(variance, 1e-12 * self.signal_variance)
+
+    def predict_one(self, x: np.ndarray) -> tuple[np.ndarray, float]:
+        """:meth:`predict` of one query, unchecked: for a caller that guarantees its input,
+        such as a policy behind :class:`~wam_mic.policy.tracking_loss.TrackingLossGuard` at
+        1 kHz, where the checks of :meth:`predict` cost 10-20 us a query.
+
+        Args:
+            x: a finite float64 array of shape (D_in,), D_in that of the fitted data, and the
+                GP fitted; none of it is checked (anything else gives undefined results).
+
+        Returns:
+            ``(mean, variance)``: the mean of every output, shape (D_out,) (also for a GP
+            fitted on one output), and the variance they share, a float; the numbers of
+            :meth:`predict`, bit for bit.
+        """
+        if self._low_rank is None:
+            mean, variance = self._exact_batch(x[None])
+            return mean[0], float(variance[0])
+        mean, variance = self._low_rank.predict_one(x, self.length_scale, self.signal_variance)
+        return self._prior_mean + mean, max(variance, 1e-12 * self.signal_variance)

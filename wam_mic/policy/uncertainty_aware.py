@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -76,6 +77,7 @@ class UncertaintyAwarePolicy:
         base = parameters or UncertaintyAwareParameters()
         self.parameters = UncertaintyAwareParameters(**{**base.__dict__, **overrides})
         self._gp: GaussianProcess | None = None
+        self._one_shape: tuple[int, ...] | None = None  # a single query's, (D_in,)
         self.fit_result: GPFitResult | None = None
 
     def fit(
@@ -112,7 +114,7 @@ class UncertaintyAwarePolicy:
             p.length_scale, p.signal_variance, p.noise_variance, mean=mean, method=p.gp_method
         )
         self.fit_result = gp.fit(inputs, np.hstack([positions, velocities]), optimize=optimize)
-        self._gp = gp
+        self._gp, self._one_shape = gp, (inputs.shape[1],)
         return self
 
     @property
@@ -123,7 +125,21 @@ class UncertaintyAwarePolicy:
         return self._gp
 
     def __call__(self, query) -> ImpedanceCommand:
-        """Impedance command for one input of shape (D_in,) or a batch of shape (M, D_in)."""
+        """Impedance command for one input of shape (D_in,) or a batch of shape (M, D_in).
+
+        A finite float64 array of shape (D_in,) (the 1 kHz loop's case) takes the per-tick
+        path :meth:`command_one`, tested by one dot product; anything else (a batch, a list,
+        a NaN) the checked one, which raises on a bad input.
+        """
+        gp = self._gp
+        if (
+            gp is not None
+            and type(query) is np.ndarray
+            and query.shape == self._one_shape
+            and query.dtype == np.float64
+            and math.isfinite(query.dot(query))
+        ):
+            return self.command_one(query)
         mean, variance = self.gp.predict(query)
         x_des, xd_des = mean[..., :3], mean[..., 3:]
         energy = xd_des**2 + self.parameters.lambda_E
@@ -143,6 +159,28 @@ class UncertaintyAwarePolicy:
             energy=energy,
         )
 
+    def command_one(self, query: np.ndarray) -> ImpedanceCommand:
+        """The command of one query, unchecked: :meth:`__call__`'s numbers, bit for bit, in
+        about a third of its Python overhead (no validation, no ``np.diag``).
+
+        Args:
+            query: a finite float64 array of shape (D_in,), the policy fitted; not checked.
+        """
+        mean, variance = self._gp.predict_one(query)  # variance: one float for all outputs
+        xd_des = mean[3:]
+        energy = xd_des**2 + self.parameters.lambda_E
+        # lqr_gains_diagonal with q_pos = q_vel = 1 / variance, as in __call__.
+        q_over_r = (1.0 / variance) / (self.parameters.lambda_R / energy)
+        k_P = np.sqrt(q_over_r)
+        return ImpedanceCommand(
+            x_des=mean[:3],
+            xd_des=xd_des,
+            K_P=_EYE3 * k_P,
+            K_V=_EYE3 * np.sqrt(q_over_r + 2.0 * k_P),
+            variance=np.full(6, variance),
+            energy=energy,
+        )
+
     def penalties(self, query) -> tuple[np.ndarray, np.ndarray]:
         """The LQR penalties ``(Q, R)`` at a query: shapes (6, 6) and (3, 3) (batch: leading M)."""
         command = self(query)
@@ -159,6 +197,10 @@ class UncertaintyAwarePolicy:
         m_v = self.gp.prior_mean[3:]
         q = np.full(3, 1.0 / p.signal_variance)
         return lqr_gains_diagonal(q, q, p.lambda_R / (m_v**2 + p.lambda_E))
+
+
+_EYE3 = np.eye(3)
+_EYE3.setflags(write=False)
 
 
 def _diag(diagonals: np.ndarray) -> np.ndarray:
