@@ -4,6 +4,7 @@ passivity on a parametrically pumped unit mass."""
 import numpy as np
 import pytest
 
+from wam_mic import InputError
 from wam_mic.policy import ImpedanceCommand
 from wam_mic.safety import GainShaper, SafetyConfig
 
@@ -90,3 +91,45 @@ def test_with_a_tank_the_energy_stays_bounded_by_what_the_tank_held():
     assert np.all(shaper.tank >= -1e-15)
     assert np.all(storage <= storage[0] + 0.01 + excess + 1e-12)
     assert storage[-1] < 2.0 * storage[0]  # against > 20x without the tank
+
+
+def _random_run(n: int, seed: int = 0):
+    """Full (non-diagonal) random stiffnesses, EE positions and commands of ``n`` ticks."""
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(n, 3, 3))
+    K_P = 50.0 * (A @ np.swapaxes(A, 1, 2)) + 10.0 * np.eye(3)
+    return rng.normal(0.0, 0.05, size=(n, 3)), rng.normal(0.0, 0.05, size=(n, 3)), K_P
+
+
+def test_an_inactive_shaper_measured_after_the_run_equals_it_tick_by_tick_bit_for_bit():
+    # The loops skip an inactive shaper per tick and call measure() on the log instead.
+    n = 500
+    x, x_des, K_P = _random_run(n)
+    by_tick, afterwards = GainShaper(SafetyConfig(), DT, n), GainShaper(SafetyConfig(), DT, n)
+    for i in range(n):
+        command = ImpedanceCommand(
+            x_des=x_des[i],
+            xd_des=np.zeros(3),
+            K_P=K_P[i],
+            K_V=np.eye(3),
+            variance=np.ones(6),
+            energy=np.ones(3),
+        )
+        assert by_tick(command, x[i], np.zeros(3)) is command
+    afterwards.measure(x, x_des, K_P)
+    np.testing.assert_array_equal(afterwards.power, by_tick.power)
+    assert afterwards.injected_energy() == by_tick.injected_energy()
+    assert afterwards.net_injected_energy() == by_tick.net_injected_energy()
+    # The one formula, against the textbook quadratic form.
+    e, dK = x[1:] - x_des[1:], K_P[1:] - K_P[:-1]
+    expected = 0.5 * np.einsum("ni,nij,nj->n", e, dK, e) / DT
+    np.testing.assert_allclose(by_tick.power[1:], expected, rtol=1e-12, atol=1e-9)
+    assert by_tick.power[0] == 0.0
+
+
+def test_measure_is_only_for_a_fresh_shaper_that_only_measures():
+    x, x_des, K_P = _random_run(10)
+    with pytest.raises(InputError, match="only measures"):
+        GainShaper(SafetyConfig(gain_filter_tau=0.02), DT, 10).measure(x, x_des, K_P)
+    with pytest.raises(InputError, match="shapes"):
+        GainShaper(SafetyConfig(), DT, 11).measure(x, x_des, K_P)

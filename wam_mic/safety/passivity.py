@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wam_mic.errors import InputError
 from wam_mic.policy.command import ImpedanceCommand
 
 
@@ -90,13 +91,17 @@ class GainShaper:
         if self._K_P is None:  # the first tick: nothing varied yet
             self._K_P, self._K_V = np.array(K_P), np.array(K_V)
             return command if not self.active else self._with(command)
+        if not self.active:  # it only measures
+            if n < len(self.power):
+                self.power[n] = _injected(x - command.x_des, K_P - self._K_P) / self.dt
+            self._K_P, self._K_V = K_P, K_V
+            return command
         if self._alpha < 1.0:
             K_P = self._K_P + self._alpha * (K_P - self._K_P)
             K_V = self._K_V + self._alpha * (K_V - self._K_V)
-        e = x - command.x_des
         ed = xd - command.xd_des
         dK = K_P - self._K_P
-        injected = 0.5 * float(e @ dK @ e)  # [J/kg] over this tick
+        injected = _injected(x - command.x_des, dK)  # [J/kg] over this tick
         if self.config.energy_tank:
             self.level = min(
                 self.config.tank_capacity, self.level + self.dt * float(ed @ self._K_V @ ed)
@@ -110,7 +115,38 @@ class GainShaper:
         if n < len(self.power):
             self.power[n] = injected / self.dt
         self._K_P, self._K_V = K_P, K_V
-        return self._with(command) if self.active else command
+        return self._with(command)
+
+    def measure(self, x: np.ndarray, x_des: np.ndarray, K_P: np.ndarray) -> None:
+        """The record of an inactive shaper over a whole run at once, from its log: what
+        calling it tick by tick records, bit for bit, in one vectorised pass.
+
+        An inactive shaper returns every command unchanged, so a loop need not call it per
+        tick (about 5 us of a 1 kHz tick); it calls this once after the run instead.
+
+        Args:
+            x: EE positions, shape (N, 3), [m], N the ticks of the run.
+            x_des: the commands' desired positions, shape (N, 3), [m].
+            K_P: the commands' stiffnesses, shape (N, 3, 3), [N/m per kg].
+
+        Raises:
+            InputError: the shaper is active (it must shape tick by tick), has already been
+                called, or the shapes do not match its ticks.
+        """
+        n = len(self.power)
+        if self.active or self._n:
+            raise InputError("GainShaper.measure: only for a fresh shaper that only measures")
+        if x.shape != (n, 3) or x_des.shape != (n, 3) or K_P.shape != (n, 3, 3):
+            raise InputError(
+                f"GainShaper.measure: expected shapes ({n}, 3), ({n}, 3), ({n}, 3, 3), got "
+                f"{x.shape}, {x_des.shape}, {K_P.shape}"
+            )
+        if n == 0:
+            return
+        self.power[0] = 0.0
+        self.power[1:] = _injected(x[1:] - x_des[1:], K_P[1:] - K_P[:-1]) / self.dt
+        self._n = n
+        self._K_P, self._K_V = np.array(K_P[-1]), None
 
     def _with(self, command: ImpedanceCommand) -> ImpedanceCommand:
         return ImpedanceCommand(
@@ -132,3 +168,21 @@ class GainShaper:
         falling stiffness took out. With the tank it is at most the tank's first fill plus the
         recycled dissipation."""
         return float(np.sum(self.power) * self.dt)
+
+
+def _injected(e: np.ndarray, dK: np.ndarray):
+    """``0.5 e' dK e``, [J/kg]: the energy a stiffness step ``dK`` injects at the error ``e``.
+
+    One tick's (``e`` (3,), ``dK`` (3, 3)) in Python floats, about 1 us instead of 2-3 us of
+    NumPy calls; a batch's (``e`` (N, 3), ``dK`` (N, 3, 3)) in NumPy, element by element in the
+    same order, so the two agree bit for bit (IEEE arithmetic either way, no fused operations).
+    """
+    if e.ndim == 1:
+        (e0, e1, e2), r = e.tolist(), dK.tolist()
+    else:
+        e0, e1, e2 = e[:, 0], e[:, 1], e[:, 2]
+        r = [[dK[:, i, j] for j in range(3)] for i in range(3)]
+    f0 = r[0][0] * e0 + r[0][1] * e1 + r[0][2] * e2
+    f1 = r[1][0] * e0 + r[1][1] * e1 + r[1][2] * e2
+    f2 = r[2][0] * e0 + r[2][1] * e1 + r[2][2] * e2
+    return 0.5 * (e0 * f0 + e1 * f1 + e2 * f2)

@@ -200,6 +200,8 @@ def simulate_wam(
     if monitor is not None:
         monitor.start(scene, data)
         sample_every = max(1, round(monitor.period / dt))
+    # A shaper that only measures changes no command: measured from the log after the loop.
+    shaping = shaper is not None and shaper.active
     for n in range(n_ticks):
         q = scene.joint_positions(data)
         qd = scene.joint_velocities(data)
@@ -207,7 +209,7 @@ def simulate_wam(
         scene.set_hand(data, p_hand, pose_human=False)  # the body is visual: posed on replay
         command = policy(inputs[n]) if n else first
         state = robot.state(q, qd)
-        if shaper is not None:
+        if shaping:
             command = shaper(command, state.x, state.xd)
         out = controller.torques(q, qd, state, command)
         scene.set_torques(data, out.tau)
@@ -225,6 +227,8 @@ def simulate_wam(
             monitor.sample(time[n], scene, data, state, command, p_hand)
         if progress is not None and n % report_every == 0:
             progress(n / n_ticks)
+    if shaper is not None and not shaping:
+        shaper.measure(log_x, log_x_des, log_K_P)
     if progress is not None:
         progress(1.0)
     return TickLog(
