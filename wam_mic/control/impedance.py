@@ -54,16 +54,27 @@ class ControlMode(enum.Enum):
 
 
 class ArmState(Protocol):
-    """What the controller reads of the robot (:class:`wam_mic.robot.RobotState` has it)."""
+    """What the controller reads of the robot (:class:`wam_mic.robot.RobotState` has it).
 
-    x: np.ndarray  # (3,) flange position [m]
-    xd: np.ndarray  # (3,) flange linear velocity [m/s]
-    R: np.ndarray  # (3, 3) flange orientation
-    J: np.ndarray  # (6, 7) flange Jacobian, linear then angular
-    M: np.ndarray  # (7, 7) mass matrix [kg m^2]
-    g: np.ndarray  # (7,) gravity torques [N m]
-    h: np.ndarray  # (7,) C(q, qd) qd + g(q) [N m]
-    Jdot_qd: np.ndarray  # (6,) flange acceleration at qdd = 0 [m/s^2, rad/s^2]
+    Read-only members, so that a ``NamedTuple`` such as ``RobotState`` satisfies it.
+    """
+
+    @property
+    def x(self) -> np.ndarray: ...  # (3,) flange position [m]
+    @property
+    def xd(self) -> np.ndarray: ...  # (3,) flange linear velocity [m/s]
+    @property
+    def R(self) -> np.ndarray: ...  # (3, 3) flange orientation
+    @property
+    def J(self) -> np.ndarray: ...  # (6, 7) flange Jacobian, linear then angular
+    @property
+    def M(self) -> np.ndarray: ...  # (7, 7) mass matrix [kg m^2]
+    @property
+    def g(self) -> np.ndarray: ...  # (7,) gravity torques [N m]
+    @property
+    def h(self) -> np.ndarray: ...  # (7,) C(q, qd) qd + g(q) [N m]
+    @property
+    def Jdot_qd(self) -> np.ndarray: ...  # (6,) flange acceleration at qdd = 0 [m/s^2, rad/s^2]
 
 
 @dataclass(frozen=True)

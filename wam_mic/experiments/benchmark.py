@@ -134,7 +134,7 @@ def gp_scale(demos, n_demos: int, repeats: int) -> dict[str, float]:
     def fit(method: str):
         return UncertaintyAwarePolicy(gp_method=method).fit(hand, x, xd)
 
-    def best_fit(method: str) -> tuple[object, float]:
+    def best_fit(method: str) -> tuple[UncertaintyAwarePolicy, float]:
         times = []
         for _ in range(3):
             start = time.perf_counter()

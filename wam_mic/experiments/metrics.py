@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from wam_mic.demos.format import Demonstration
@@ -65,7 +67,10 @@ RECOVERY_HOLD = 0.5
 
 
 def perturbation_responses(
-    log: TickLog, pulses, reference: TickLog | None = None, settle: float = 0.5
+    log: TickLog,
+    pulses: Sequence[ForcePulse],
+    reference: TickLog | None = None,
+    settle: float = 0.5,
 ) -> list[dict]:
     """For each pulse, how far it pushed the EE, per axis, [m], and how long it took back.
 
@@ -83,7 +88,6 @@ def perturbation_responses(
     out = []
     starts = sorted(float(p.start) for p in pulses)
     for pulse in pulses:
-        pulse: ForcePulse
         following = [s for s in starts if s > pulse.start]
         end_window = following[0] if following else np.inf
         entry = {
@@ -141,6 +145,8 @@ def limits(log: TickLog, q_min: np.ndarray, q_max: np.ndarray) -> dict:
         demand was clipped, ``peak_ee_speed_mps`` and ``peak_ee_acceleration_mps2`` (central
         differences of the logged EE velocity).
     """
+    if log.q is None or log.saturated is None:
+        raise ValueError("limits: a unit-mass log has no joints")
     margin = np.minimum(log.q - q_min, q_max - log.q).min(axis=0)
     return {
         "min_joint_margin_rad": [float(v) for v in margin],

@@ -248,6 +248,7 @@ def run(
     demos = tuple(load_demonstration(path) for path in scenario.demonstration_paths())
     reference = played_back(demos[scenario.demonstrations.playback])
     points = probe_points(scenario)
+    policy: UncertaintyAwarePolicy | GMRPolicy
     if scenario.policy.kind == "gp":
         gp = policy = gp_policy(scenario, demos)
     else:
@@ -313,7 +314,7 @@ def run(
     wall_time = _time.perf_counter() - started
     # The same run without its pulses, once, against which every pulse's response is measured.
     unperturbed = simulate([])[0] if pulses else None
-    probed = {scenario.policy.kind: policy}
+    probed: dict[str, UncertaintyAwarePolicy | GMRPolicy] = {scenario.policy.kind: policy}
     if scenario.uncertainty.compare_baseline:
         probed["gp"] = gp
         if "gmm" not in probed:

@@ -267,7 +267,7 @@ def _drop_none(value: Any) -> Any:
 def _convert(value: Any, hint: Any, where: str) -> Any:
     """Check and convert one TOML value against a type hint; raise naming ``where``."""
     origin = get_origin(hint)
-    if dataclasses.is_dataclass(hint):
+    if isinstance(hint, type) and dataclasses.is_dataclass(hint):
         if not isinstance(value, dict):
             raise InputError(f"{where}: expected a table, got {type(value).__name__}")
         return _build(hint, value, where)

@@ -11,6 +11,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from wam_mic.errors import InputError
+
 if TYPE_CHECKING:
     from wam_mic.sim.log import TickLog
     from wam_mic.sim.scene import Scene
@@ -89,6 +91,8 @@ def replay(scene: Scene, data, log: TickLog, n: int) -> None:
     """Put tick ``n`` of a WAM run's ``log`` into ``data`` (an ``MjData`` of ``scene``): the
     joints from ``log.q``, the bag's free joint from ``log.bag_pose`` (task -> world), the
     hand and the posed human from ``log.hand``. The caller runs the kinematics it needs."""
+    if log.q is None:
+        raise InputError("replay: a unit-mass log has no joints to replay")
     data.qpos[scene.qpos_adr] = log.q[n]
     if log.bag_pose is not None:
         bag = slice(scene.bag_qpos_adr, scene.bag_qpos_adr + 7)

@@ -242,7 +242,7 @@ def figure_6(result: RunResult) -> Figure:
         InputError: the run's policy holds no GMM.
     """
     gmm, start = gmm_of(result)
-    if gmm is None:
+    if gmm is None or start is None:
         raise InputError("figure_6: the run's policy has no GMM (not the GMM/GMR baseline)")
     x = slice(start, start + 3)
     points = np.vstack([d.x for d in result.demonstrations])

@@ -171,7 +171,9 @@ def visible_geoms(model: mujoco.MjModel) -> list[GeomEntity]:
                 geom_id=g,
                 body_id=int(model.geom_bodyid[g]),
                 path=entity_name(model.geom(g).name, f"geom{g}"),
-                pose=rr.Transform3D(translation=model.geom_pos[g], quaternion=[x, y, z, w]),
+                pose=rr.Transform3D(
+                    translation=model.geom_pos[g], quaternion=rr.Quaternion(xyzw=[x, y, z, w])
+                ),
                 shape=shape,
             )
         )

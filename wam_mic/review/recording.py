@@ -180,9 +180,9 @@ def blueprint(
         name="Scene",
         eye_controls=rrb.EyeControls3D(position=eye, look_target=target, eye_up=[0.0, 0.0, 1.0]),
     )
-    left = rrb.Vertical(scene_view, rrb.Spatial2DView(origin=VIDEO, name="Side camera"))
-    if not video:
-        left = scene_view
+    left: rrb.Container | rrb.View = scene_view
+    if video:
+        left = rrb.Vertical(scene_view, rrb.Spatial2DView(origin=VIDEO, name="Side camera"))
     details = [
         rrb.TimeSeriesView(origin=ERROR_POSITION, name="Position error x - x_des [m]"),
         rrb.TimeSeriesView(origin=ERROR_VELOCITY, name="Velocity error xd - xd_des [m/s]"),
@@ -319,7 +319,7 @@ def log_video(recording: rr.RecordingStream, video: Video, entity: str = VIDEO) 
 def body_pose(data, body: int) -> rr.Transform3D:
     """The pose of MuJoCo body ``body`` in ``data`` as a Rerun transform (world frame)."""
     w, x, y, z = data.xquat[body]
-    return rr.Transform3D(translation=data.xpos[body], quaternion=[x, y, z, w])
+    return rr.Transform3D(translation=data.xpos[body], quaternion=rr.Quaternion(xyzw=[x, y, z, w]))
 
 
 def stiffness_ellipsoids(K_P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

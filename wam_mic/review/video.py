@@ -80,7 +80,8 @@ def write_video(
         InputError: a unit-mass run (there is no scene to render), a bad camera, size or rate.
         ImportError: imageio-ffmpeg is not installed (``pip install 'wam_mic[video]'``).
     """
-    if result.log.q is None:
+    scene = result.scene
+    if scene is None or result.log.q is None:
         raise InputError("video: a unit-mass run has no robot or scene to render")
     if not (np.isfinite(fps) and fps > 0.0):
         raise InputError(f"fps: expected a positive frame rate, got {fps!r}")
@@ -93,7 +94,6 @@ def write_video(
     import mujoco
     from PIL import Image
 
-    scene = result.scene
     model = scene.model
     if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
         raise InputError(f"camera: the scene has no camera {camera!r}")
