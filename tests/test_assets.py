@@ -1,7 +1,8 @@
 """Asset tests for assets/barrett_wam: it compiles, steps cleanly, and carries Barrett's numbers.
 
-The expected numbers are written here from /work/shared/reference/wam_facts.md (AC-02, S2, S1),
-so these tests check the transcription into wam.xml, not a snapshot of it.
+The expected numbers are written here from the published sources, as listed with their labels
+(AC-02 = S6, S2, S1, S3) in assets/barrett_wam/README.md, so these tests check the transcription
+into wam.xml, not a snapshot of it.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import wam_dh
 from wam_mic.robot import wam_xml_path
 
 ASSET_DIR = wam_xml_path().parent
-SHOULDER_HEIGHT = 0.346  # [m] DH frame 0 above the mounting face (facts sheet, S3)
+SHOULDER_HEIGHT = 0.346  # [m] DH frame 0 above the mounting face (S3's joint 1 origin)
 
 # AC-02 (S6): mass [kg], COM [m] and inertia about the COM [kg m^2] (Ixx Iyy Izz Ixy Ixz Iyz),
 # all in each link's own DH frame.

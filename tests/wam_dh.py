@@ -1,4 +1,4 @@
-"""The WAM's DH table as the tests' independent oracle (libbarrett wam7w.conf, facts sheet S1)."""
+"""The WAM's DH table as the tests' independent oracle (S1, libbarrett wam7w.conf)."""
 
 import numpy as np
 
