@@ -98,7 +98,9 @@ def arm_controller(
         robot.q_max,
         q_posture=q_posture,
         R_ref=R_ref,
-        config=dataclasses.replace(config, payload_force=tuple(payload)),
+        config=dataclasses.replace(
+            config, payload_force=(float(payload[0]), float(payload[1]), float(payload[2]))
+        ),
         joint_damping=robot.damping,
     )
 
@@ -223,7 +225,7 @@ def simulate_wam(
         log_K_P[n], log_K_V[n] = command.K_P, command.K_V
         log_variance[n], log_energy[n] = command.variance, command.energy
         mujoco.mj_step(model, data)
-        if sample_every and n % sample_every == 0:
+        if monitor is not None and n % sample_every == 0:
             monitor.sample(time[n], scene, data, state, command, p_hand)
         if progress is not None and n % report_every == 0:
             progress(n / n_ticks)
