@@ -388,6 +388,7 @@ def test_the_same_results_on_ray(small_sweep, tmp_path, monkeypatch):
         pytest.skip("Ray is not installed (pip install '.[cluster]')")
     monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")
     monkeypatch.setenv("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # loopback only
+    monkeypatch.setenv("RAY_worker_niceness", "0")
     path, out, _, _ = small_sweep
     sweep = load_sweep(path)
     on_ray = tmp_path / "ray"

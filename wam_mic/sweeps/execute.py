@@ -400,11 +400,14 @@ def _ray(tasks: list[Task], bundle: Bundle, workers: int, address: str | None) -
     """Run ``tasks`` as Ray tasks (one CPU each); yield outcomes as they finish."""
     if not tasks:
         return
-    # Both read when Ray is imported. A local instance's node is 127.0.0.1 and its servers
-    # listen on loopback only: Ray's single-machine mode (its default on macOS and Windows).
+    # Read when Ray is imported or starts its processes. A local instance's node is
+    # 127.0.0.1 and its servers listen on loopback only (Ray's single-machine mode, its
+    # default on macOS and Windows); its workers run at the pool's priority, not Ray's
+    # default nice 15, which halves their share of a machine that others also load.
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     if address is None:
         os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+        os.environ.setdefault("RAY_worker_niceness", "0")
     import ray
 
     started_here = not ray.is_initialized()
