@@ -253,7 +253,9 @@ def _sweep(args) -> int:
 def _view(args) -> int:
     from wam_mic.review import view
 
-    return view(args.path, web=True if args.web else None)
+    code = view(args.path, web=True if args.web else None, wait=True)
+    assert isinstance(code, int)  # with wait=True, view returns the viewer's exit code
+    return code
 
 
 def main(argv: list[str] | None = None) -> int:
