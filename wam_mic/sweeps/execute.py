@@ -29,7 +29,7 @@ import multiprocessing
 import os
 import time
 from collections import Counter
-from collections.abc import Iterable, Iterator
+from collections.abc import Generator, Iterable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -58,7 +58,7 @@ class SweepReport:
     variants: int
     """Variants in the sweep."""
     skipped: int
-    """Variants found done in ``out_dir`` and not run again."""
+    """Variants found done in ``out_dir`` and not run again (identical ones counted once)."""
     ran: int
     """Runs this call made."""
     statuses: dict[str, int]
@@ -69,7 +69,7 @@ class SweepReport:
     interrupted: bool
     """SIGINT stopped the sweep; what was done is kept."""
     elapsed_s: float
-    """Wall time of the runs, from the first submitted to the last returned, [s]."""
+    """Wall time of the runs, the workers' start and stop included, [s]."""
     backend: str
     workers: int
     files: tuple[Path, ...] = ()
@@ -167,9 +167,8 @@ def execute(
     results table and figures (:mod:`wam_mic.sweeps.table`, :mod:`wam_mic.sweeps.figures`).
 
     ``progress``: ``None`` shows the bar on a terminal only; ``figures=False`` writes the
-    table alone. A ``KeyboardInterrupt`` stops
-    the workers and returns with ``interrupted`` set, the finished variants kept and
-    tabulated (no figures).
+    table alone. A ``KeyboardInterrupt`` stops the workers and returns with
+    ``interrupted`` set, the finished variants kept and tabulated (no figures).
 
     Raises:
         InputError: bad backend options, or an unreadable demonstration file.
@@ -243,9 +242,7 @@ def record(variant: Variant, outcome: Outcome, run_dir: Path) -> None:
     for relative, data in outcome.files.items():
         path = run_dir / relative
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_bytes(data)
-        os.replace(tmp, path)
+        _write_bytes(path, data)
     if outcome.summary is not None:
         summary = _as_in_driver(outcome.summary, variant)
     else:
@@ -312,9 +309,18 @@ def _report_json(sweep: Sweep, report: SweepReport) -> dict[str, Any]:
 
 
 def _write_text(path: Path, text: str) -> None:
+    _write_bytes(path, text.encode("utf-8"))
+
+
+def _write_bytes(path: Path, data: bytes) -> None:
+    """Write beside ``path`` and rename into place: a reader (or a resumed sweep) sees the
+    whole file or none, even when SIGINT lands mid-write."""
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    try:
+        tmp.write_bytes(data)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def _jsonable(value):
@@ -340,7 +346,7 @@ def _failed(task: Task, exc: BaseException) -> Outcome:
     return Outcome(task.hash, "error", 0.0, None, message)
 
 
-def _local(tasks: list[Task], bundle: Bundle, workers: int) -> Iterator[Outcome]:
+def _local(tasks: list[Task], bundle: Bundle, workers: int) -> Generator[Outcome, None, None]:
     """Run ``tasks`` on a spawn-started process pool; yield outcomes as they finish."""
     if not tasks:
         return
@@ -396,7 +402,9 @@ def _stop(pool: ProcessPoolExecutor, *, wait: bool) -> None:
             process.terminate()
 
 
-def _ray(tasks: list[Task], bundle: Bundle, workers: int, address: str | None) -> Iterator[Outcome]:
+def _ray(
+    tasks: list[Task], bundle: Bundle, workers: int, address: str | None
+) -> Generator[Outcome, None, None]:
     """Run ``tasks`` as Ray tasks (one CPU each); yield outcomes as they finish."""
     if not tasks:
         return

@@ -43,9 +43,10 @@ import json
 import math
 import os
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, NoReturn
 
 import numpy as np
 
@@ -71,6 +72,9 @@ KEY_METRICS = (
 )
 """Glob patterns of the results-table columns drawn in the figures when the sweep file names
 no ``metrics``."""
+
+Fail = Callable[[str], NoReturn]
+"""Raises an :class:`InputError` naming the sweep file."""
 
 _SWEEP_KEYS = ("description", "base", "mode", "repeats", "metrics", "axis")
 _AXIS_KEYS = ("key", "name", "values", "linspace", "logspace", "along")
@@ -242,7 +246,7 @@ def load_sweep(name_or_path: str | os.PathLike) -> Sweep:
 def sweep_from_dict(table: dict[str, Any], path: Path) -> Sweep:
     """Build a :class:`Sweep` from parsed TOML read from ``path`` (errors name it)."""
 
-    def fail(message: str):
+    def fail(message: str) -> NoReturn:
         raise InputError(f"{path}: {message}")
 
     unknown = sorted(set(table) - set(_SWEEP_KEYS))
@@ -300,7 +304,7 @@ def _base_path(base: str, sweep_path: Path) -> Path:
     return found.resolve()
 
 
-def _axis(raw: dict[str, Any], where: str, fail) -> Axis:
+def _axis(raw: dict[str, Any], where: str, fail: Fail) -> Axis:
     unknown = sorted(set(raw) - set(_AXIS_KEYS))
     if unknown:
         fail(f"{where}: unknown key {unknown[0]!r}; valid keys are {', '.join(_AXIS_KEYS)}")
@@ -341,7 +345,7 @@ def _axis(raw: dict[str, Any], where: str, fail) -> Axis:
     )
 
 
-def _spaced(spec: Any, kind: str, where: str, fail) -> list:
+def _spaced(spec: Any, kind: str, where: str, fail: Fail) -> list:
     if (
         not isinstance(spec, list)
         or len(spec) != 3
@@ -367,7 +371,7 @@ def _round(value: float) -> float:
     return float(f"{value:.12g}")
 
 
-def _along(spec: Any, magnitudes: list, where: str, fail):
+def _along(spec: Any, magnitudes: list, where: str, fail: Fail):
     if not all(_is_number(m) for m in magnitudes):
         fail(f"{where}: takes numeric magnitudes as the axis's values")
     ok = isinstance(spec, list) and spec and all(isinstance(d, list) and d for d in spec)
