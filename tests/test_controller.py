@@ -231,7 +231,7 @@ def test_a_non_finite_state_gives_finite_torques_within_the_limits(wam, field, b
     state = wam.state(q, qd)
     value = np.array(getattr(state, field))
     value.flat[0] = bad
-    broken = dataclasses.replace(state, **{field: value})
+    broken = state._replace(**{field: value})
     for mode in ControlMode:
         out = _controller(wam, mode).torques(q, qd, broken, _command(state.x))
         assert np.all(np.isfinite(out.tau))
@@ -267,3 +267,29 @@ def test_the_wam_loop_queries_once_per_tick_and_logs_what_it_applied(wam):
     assert np.all(np.isfinite(log.tau)) and np.all(np.abs(log.tau) <= wam.tau_max)
     with pytest.raises(InputError, match="tracked: expected shape"):
         simulate_wam(policy, hand, robot=wam, tracked=tracked[:-1])
+
+
+def test_the_loops_fast_paths_equal_the_checked_ones(wam):
+    """The per-tick shortcuts against their checked or general forms, bit for bit:
+    WamModel.state on the loop's float64 pair (one finiteness test) against lists (the full
+    checks), and the scene's joint accessors (slices) against MuJoCo's joint addresses."""
+    from wam_mic.sim.scene import SceneConfig, build_scene
+
+    rng = np.random.default_rng(3)
+    q, qd = wam.q_home + rng.normal(0.0, 0.3, 7), rng.normal(0.0, 0.5, 7)
+    fast, checked = wam.state(q, qd), wam.state(list(q), list(qd))
+    for name in fast._fields:
+        np.testing.assert_array_equal(getattr(fast, name), getattr(checked, name))
+    with pytest.raises(InputError, match="qd"):
+        wam.state(q, np.full(7, np.nan))
+
+    scene = build_scene(SceneConfig())
+    data = mujoco.MjData(scene.model)
+    data.qpos[:] = rng.normal(size=scene.model.nq)
+    data.qvel[:] = rng.normal(size=scene.model.nv)
+    positions, velocities = scene.joint_positions(data), scene.joint_velocities(data)
+    np.testing.assert_array_equal(positions, data.qpos[scene.qpos_adr])
+    np.testing.assert_array_equal(velocities, data.qvel[scene.dof_adr])
+    positions[:] = velocities[:] = 0.0  # copies: the simulation's state is untouched
+    assert np.all(scene.joint_positions(data) == data.qpos[scene.qpos_adr])
+    assert np.any(data.qpos[scene.qpos_adr] != 0.0) and np.any(data.qvel[scene.dof_adr] != 0.0)

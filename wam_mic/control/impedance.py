@@ -36,7 +36,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -106,9 +106,9 @@ class ControllerConfig:
     upwards, so the policy's (sometimes very soft) stiffness does not have to hold it."""
 
 
-@dataclass(frozen=True)
-class ControlOutput:
-    """One tick of the controller."""
+class ControlOutput(NamedTuple):
+    """One tick of the controller (a ``NamedTuple``: built every tick, at a third of a frozen
+    dataclass's cost)."""
 
     tau: np.ndarray
     """Joint torques after saturation, shape (7,), [N m]."""
@@ -126,6 +126,11 @@ class ControlOutput:
 def rotation_error(R_ref: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Rotation vector of ``R_ref R^T``, shape (3,), [rad], in the frame of both rotations'
     columns: the rotation that takes ``R`` to ``R_ref`` (log map, robust near 0 and pi)."""
+    return np.array(_log_map(R_ref, R))
+
+
+def _log_map(R_ref: np.ndarray, R: np.ndarray) -> tuple[float, float, float]:
+    """:func:`rotation_error` as three Python floats."""
     E = R_ref.dot(R.T)
     # Python floats: a 3x3 log map costs less in scalars than in NumPy calls.
     (e00, e01, e02), (e10, e11, e12), (e20, e21, e22) = E.tolist()
@@ -133,7 +138,7 @@ def rotation_error(R_ref: np.ndarray, R: np.ndarray) -> np.ndarray:
     angle = math.acos(cos)
     skew = (0.5 * (e21 - e12), 0.5 * (e02 - e20), 0.5 * (e10 - e01))
     if angle < 1e-6:
-        return np.array(skew)  # sin(angle) ~ angle: the skew part is the rotation vector
+        return skew  # sin(angle) ~ angle: the skew part is the rotation vector
     if np.pi - angle < 1e-3:
         # Near pi the skew part vanishes; the symmetric part cos I + (1 - cos) n n^T gives
         # the axis n up to sign, and the (small) skew part gives the sign.
@@ -142,9 +147,10 @@ def rotation_error(R_ref: np.ndarray, R: np.ndarray) -> np.ndarray:
         axis = nn[:, k] / np.sqrt(nn[k, k])
         if axis @ np.array(skew) < 0.0:
             axis = -axis
-        return angle * axis
+        e0, e1, e2 = (angle * axis).tolist()
+        return e0, e1, e2
     scale = angle / math.sin(angle)
-    return np.array((scale * skew[0], scale * skew[1], scale * skew[2]))
+    return scale * skew[0], scale * skew[1], scale * skew[2]
 
 
 class ImpedanceController:
@@ -226,16 +232,18 @@ class ImpedanceController:
             command.K_P, command.K_V, command.x_des, command.xd_des, state.x, state.xd
         )
         Lambda, M_inv_JT = operational_space(J, state.M, c.singular_damping)
-        omega = J[3:].dot(qd)
-        e_rot = rotation_error(self.R_ref, state.R)
+        # The orientation's PD, alpha = K_rot e_rot - D_rot omega, in Python floats.
+        e0, e1, e2 = _log_map(self.R_ref, state.R)
+        w0, w1, w2 = J[3:].dot(qd).tolist()
+        K, D = c.K_rot, c.D_rot
+        a = np.array((*u.tolist(), K * e0 - D * w0, K * e1 - D * w1, K * e2 - D * w2))
         tau_0 = self._posture_torque(q, qd)
 
         if c.mode is ControlMode.UNIT_MASS:
-            a = np.concatenate([u, c.K_rot * e_rot - c.D_rot * omega])
             wrench = Lambda.dot(a - state.Jdot_qd) + self._payload
             bias = state.h + self.joint_damping * qd
         else:
-            wrench = np.concatenate([u, c.K_rot * e_rot - c.D_rot * omega]) + self._payload
+            wrench = a + self._payload
             bias = state.g
         # N^T tau_0 = tau_0 - J^T Jbar^T tau_0: the posture torque in the dynamically consistent
         # null space, Jbar^T = Lambda (M^-1 J^T)^T; applied, not formed as a 7x7 matrix.

@@ -86,9 +86,12 @@ def read_mjcf_limits(xml_path: str | Path) -> MjcfLimits:
     return MjcfLimits(tau_max=tau_max, armature=armature, shoulder_offset=shoulder)
 
 
-@dataclass(frozen=True)
-class RobotState:
-    """Kinematics and dynamics of the WAM at one ``(q, qd)``; arrays are read-only."""
+class RobotState(NamedTuple):
+    """Kinematics and dynamics of the WAM at one ``(q, qd)``; arrays are read-only.
+
+    A ``NamedTuple`` rather than a frozen dataclass: built once a tick, in a quarter of the
+    time (0.6 us against 2.3 us for eight fields).
+    """
 
     x: np.ndarray
     """Flange position in the shoulder frame, shape (3,), [m]."""
@@ -249,8 +252,15 @@ class WamModel:
         Python around them: the arrays Pinocchio returns are fresh copies, so they are made
         read-only here rather than copied again.
         """
-        q = self._joint_vector(q, "q")
-        qd = self._joint_vector(qd, "qd")
+        # The loop's pair, float64 (7,) each, checked by one test (see _joint_vector).
+        if not (
+            type(q) is np.ndarray
+            and type(qd) is np.ndarray
+            and q.shape == qd.shape == (N_JOINTS,)
+            and q.dtype == qd.dtype == np.float64
+            and math.isfinite(q.dot(q) + qd.dot(qd))
+        ):
+            q, qd = self._joint_vector(q, "q"), self._joint_vector(qd, "qd")
         model, data, ee = self._model, self._data, self._ee
         pin.forwardKinematics(model, data, q, qd, self._zero)
         pin.computeJointJacobians(model, data)

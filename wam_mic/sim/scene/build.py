@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import mujoco
@@ -171,11 +172,23 @@ class Scene:
 
     def joint_positions(self, data: mujoco.MjData) -> np.ndarray:
         """Positions of joint1..joint7, shape (7,) [rad] (a copy)."""
-        return data.qpos[self.qpos_adr]
+        return data.qpos[self._joint_slices[0]].copy()
 
     def joint_velocities(self, data: mujoco.MjData) -> np.ndarray:
         """Velocities of joint1..joint7, shape (7,) [rad/s] (a copy)."""
-        return data.qvel[self.dof_adr]
+        return data.qvel[self._joint_slices[1]].copy()
+
+    @cached_property
+    def _joint_slices(self) -> tuple[slice | np.ndarray, slice | np.ndarray]:
+        # qpos_adr and dof_adr as slices where they are consecutive (they are in the WAM's
+        # MJCF): a slice and a copy cost half the fancy index, which the loop pays twice a tick.
+        def as_slice(indices: np.ndarray) -> slice | np.ndarray:
+            start = int(indices[0])
+            if np.array_equal(indices, np.arange(start, start + len(indices))):
+                return slice(start, start + len(indices))
+            return indices
+
+        return as_slice(self.qpos_adr), as_slice(self.dof_adr)
 
     def set_torques(self, data: mujoco.MjData, tau: np.ndarray) -> None:
         """Command motor torques ``tau``, shape (7,) [N m]; MuJoCo clips them to ``ctrl_range``."""
