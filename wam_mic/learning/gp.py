@@ -323,6 +323,7 @@ class GaussianProcess:
 
     def _exact_batch(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The exact GP's mean (M, D_out) and floored variance (M,) at queries X (M, D_in)."""
+        assert self._X is not None and self._L is not None  # fitted, exact
         k_star = self._kernel(X, self._X, self.length_scale, self.signal_variance)  # (M, T)
         mean = self._prior_mean + k_star @ self._alpha
         v = scipy.linalg.solve_triangular(self._L, k_star.T, lower=True, check_finite=False)
@@ -344,7 +345,7 @@ class GaussianProcess:
             :meth:`predict`, bit for bit.
         """
         if self._low_rank is None:
-            mean, variance = self._exact_batch(x[None])
-            return mean[0], float(variance[0])
+            batch_mean, batch_variance = self._exact_batch(x[None])
+            return batch_mean[0], float(batch_variance[0])
         mean, variance = self._low_rank.predict_one(x, self.length_scale, self.signal_variance)
         return self._prior_mean + mean, max(variance, 1e-12 * self.signal_variance)

@@ -166,7 +166,7 @@ class UncertaintyAwarePolicy:
         Args:
             query: a finite float64 array of shape (D_in,), the policy fitted; not checked.
         """
-        mean, variance = self._gp.predict_one(query)  # variance: one float for all outputs
+        mean, variance = self.gp.predict_one(query)  # variance: one float for all outputs
         xd_des = mean[3:]
         energy = xd_des**2 + self.parameters.lambda_E
         # lqr_gains_diagonal with q_pos = q_vel = 1 / variance, as in __call__.

@@ -71,20 +71,21 @@ def simulate_pointmass(
     K_P, K_V, x_des, xd_des = command.K_P, command.K_V, command.x_des, command.xd_des
     report_every = max(1, len(time) // 100)
     # A shaper that only measures changes no command: measured from the log after the loop.
-    shaping = shaper is not None and shaper.active
+    meter = shaper if isinstance(shaper, GainShaper) and not shaper.active else None
+    shaping = shaper if meter is None else None
     for n in range(len(time)):
         if progress is not None and n % report_every == 0:
             progress(n / len(time))
-        if shaping:
-            applied = shaper(command[n], x[n], xd[n])
+        if shaping is not None:
+            applied = shaping(command[n], x[n], xd[n])
             K_P[n], K_V[n] = applied.K_P, applied.K_V
         u[n] = impedance_force(K_P[n], K_V[n], x_des[n], xd_des[n], x[n], xd[n])
         if n + 1 < len(time):
             a = u[n] + f_ext[n]
             x[n + 1] = x[n] + dt * xd[n] + 0.5 * dt**2 * a
             xd[n + 1] = xd[n] + dt * a
-    if shaper is not None and not shaping:
-        shaper.measure(x, x_des, K_P)
+    if meter is not None:
+        meter.measure(x, x_des, K_P)
     if progress is not None:
         progress(1.0)
     return TickLog(time=time, hand=true_hand, x=x, xd=xd, command=command, u=u, f_ext=f_ext)

@@ -203,7 +203,8 @@ def simulate_wam(
         monitor.start(scene, data)
         sample_every = max(1, round(monitor.period / dt))
     # A shaper that only measures changes no command: measured from the log after the loop.
-    shaping = shaper is not None and shaper.active
+    meter = shaper if isinstance(shaper, GainShaper) and not shaper.active else None
+    shaping = shaper if meter is None else None
     for n in range(n_ticks):
         q = scene.joint_positions(data)
         qd = scene.joint_velocities(data)
@@ -211,8 +212,8 @@ def simulate_wam(
         scene.set_hand(data, p_hand, pose_human=False)  # the body is visual: posed on replay
         command = policy(inputs[n]) if n else first
         state = robot.state(q, qd)
-        if shaping:
-            command = shaper(command, state.x, state.xd)
+        if shaping is not None:
+            command = shaping(command, state.x, state.xd)
         out = controller.torques(q, qd, state, command)
         scene.set_torques(data, out.tau)
         if set_force[n]:
@@ -229,8 +230,8 @@ def simulate_wam(
             monitor.sample(time[n], scene, data, state, command, p_hand)
         if progress is not None and n % report_every == 0:
             progress(n / n_ticks)
-    if shaper is not None and not shaping:
-        shaper.measure(log_x, log_x_des, log_K_P)
+    if meter is not None:
+        meter.measure(log_x, log_x_des, log_K_P)
     if progress is not None:
         progress(1.0)
     return TickLog(
