@@ -345,6 +345,7 @@ def test_a_sweep_writes_each_run_the_table_and_figures(small_sweep):
     assert figures == ["gains.max_stiffness.png", "tracking.rms_position_m.png"]
     report = json.loads((out / "sweep.json").read_text())
     assert report["ran"] == 4 and report["runs_per_minute"] > 0
+    assert report["steady_runs_per_minute"] > 0
     assert not [p for p in out.rglob("*") if p.name.endswith(".tmp")]
 
 

@@ -105,8 +105,10 @@ def _print_plan(sweep, variants, out_dir: Path) -> None:
 
 def _print_report(name: str, report: SweepReport) -> None:
     counts = ", ".join(f"{n} {status}" for status, n in sorted(report.statuses.items()))
-    rate = report.runs_per_minute
+    rate, steady = report.runs_per_minute, report.steady_runs_per_minute
     speed = f": {rate:.1f} runs/min" if rate is not None else ""
+    if steady is not None:
+        speed += f", {steady:.1f} once the workers were up"
     where = f"{report.backend}, {report.workers} worker{'s' if report.workers > 1 else ''}"
     print(
         f"{name}: {report.variants} variants, {report.ran} run, {report.skipped} done before; "

@@ -74,6 +74,9 @@ class SweepReport:
     workers: int
     files: tuple[Path, ...] = ()
     """The results table and figures written."""
+    first_result_s: float | None = None
+    last_result_s: float | None = None
+    """When the first and the last run returned, from the start of :attr:`elapsed_s`, [s]."""
 
     @property
     def runs_per_minute(self) -> float | None:
@@ -81,6 +84,15 @@ class SweepReport:
         if self.ran == 0 or self.elapsed_s <= 0:
             return None
         return 60.0 * self.ran / self.elapsed_s
+
+    @property
+    def steady_runs_per_minute(self) -> float | None:
+        """Throughput between the first and the last run returned: without the backend's
+        start (Ray's ~3 s, the workers' imports) and stop, what a long sweep approaches."""
+        if self.ran < 2 or self.first_result_s is None or self.last_result_s is None:
+            return None
+        span = self.last_result_s - self.first_result_s
+        return 60.0 * (self.ran - 1) / span if span > 0 else None
 
 
 def default_workers() -> int:
@@ -193,6 +205,7 @@ def execute(
     )
     runs_dir.mkdir(parents=True, exist_ok=True)
     ran, interrupted = 0, False
+    returned: list[float] = []
     started = time.perf_counter()
     # tqdm's disable=None: a bar on a terminal only.
     disable = None if progress is None else not progress
@@ -200,6 +213,7 @@ def execute(
     try:
         with contextlib.closing(runner):
             for outcome in runner:
+                returned.append(time.perf_counter() - started)
                 record(by_hash[outcome.hash], outcome, runs_dir / outcome.hash)
                 ran += 1
                 bar.update(1)
@@ -230,6 +244,8 @@ def execute(
         backend=backend,
         workers=workers,
         files=tuple(written),
+        first_result_s=returned[0] if returned else None,
+        last_result_s=returned[-1] if returned else None,
     )
     _write_text(out_dir / "sweep.json", json.dumps(_report_json(sweep, report), indent=2) + "\n")
     return report
@@ -305,6 +321,7 @@ def _report_json(sweep: Sweep, report: SweepReport) -> dict[str, Any]:
         "workers": report.workers,
         "elapsed_s": report.elapsed_s,
         "runs_per_minute": report.runs_per_minute,
+        "steady_runs_per_minute": report.steady_runs_per_minute,
     }
 
 
