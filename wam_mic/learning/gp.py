@@ -348,4 +348,4 @@ class GaussianProcess:
             batch_mean, batch_variance = self._exact_batch(x[None])
             return batch_mean[0], float(batch_variance[0])
         mean, variance = self._low_rank.predict_one(x, self.length_scale, self.signal_variance)
-        return self._prior_mean + mean, max(variance, 1e-12 * self.signal_variance)
+        return self._prior_mean + mean, float(max(variance, 1e-12 * self.signal_variance))

@@ -165,11 +165,16 @@ class LowRankPosterior:
         self, x: np.ndarray, length_scale: float, signal_variance: float
     ) -> tuple[np.ndarray, float]:
         """Residual mean (D_out,) and latent variance at one query x (D_in,)."""
+        # The 1 kHz loop's query. Its numbers are kept bit for bit (a chaotic run, such as
+        # the perturbation scenario's 30 % saturated pushes, turns a last-bit change of the
+        # squared distances into 1e-4 of its summary): the einsum distances, not a product
+        # with ones; A.dot(b), the same BLAS call as A @ b at less overhead.
         diff = self.Z - x
         sq_dist = np.einsum("md,md->m", diff, diff)
-        if sq_dist.min() > (CUTOFF * length_scale) ** 2:
+        cutoff = (CUTOFF * length_scale) ** 2
+        if sq_dist.min() > cutoff:
             return np.zeros(self.weights.shape[1]), signal_variance
         k = signal_variance * np.exp(sq_dist * (-1.0 / length_scale**2))
-        k[sq_dist > (CUTOFF * length_scale) ** 2] = 0.0
+        k[sq_dist > cutoff] = 0.0
         phi = dtrsv(self.L_mm, k, lower=1, overwrite_x=1)
-        return phi @ self.weights, signal_variance - phi @ (self.M @ phi)
+        return phi.dot(self.weights), signal_variance - phi.dot(self.M.dot(phi))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -48,7 +49,7 @@ class TrackingLossGuard:
     def __call__(self, hand) -> ImpedanceCommand:
         hand = np.asarray(hand, dtype=float)
         if hand.ndim == 1:
-            if np.isfinite(hand.dot(hand)):  # the 1 kHz loop's case: one valid sample
+            if math.isfinite(hand.dot(hand)):  # the 1 kHz loop's case: one valid sample
                 command = self.policy(hand)
                 self._last, self._lost_for = command, 0
                 return command

@@ -160,25 +160,34 @@ class UncertaintyAwarePolicy:
         )
 
     def command_one(self, query: np.ndarray) -> ImpedanceCommand:
-        """The command of one query, unchecked: :meth:`__call__`'s numbers, bit for bit, in
-        about a third of its Python overhead (no validation, no ``np.diag``).
+        """The command of one query, unchecked: :meth:`__call__`'s numbers, bit for bit, with
+        no validation and few NumPy calls (the 1 kHz loop's path).
 
         Args:
             query: a finite float64 array of shape (D_in,), the policy fitted; not checked.
         """
         mean, variance = self.gp.predict_one(query)  # variance: one float for all outputs
-        xd_des = mean[3:]
-        energy = xd_des**2 + self.parameters.lambda_E
-        # lqr_gains_diagonal with q_pos = q_vel = 1 / variance, as in __call__.
-        q_over_r = (1.0 / variance) / (self.parameters.lambda_R / energy)
-        k_P = np.sqrt(q_over_r)
+        # Eq. (9)-(11) and lqr_gains_diagonal per axis in Python floats (IEEE arithmetic and
+        # a correctly rounded sqrt, as NumPy's), q_pos = q_vel = 1 / variance; the gains,
+        # energy and variance then come out of one array.
+        lambda_E, lambda_R = self.parameters.lambda_E, self.parameters.lambda_R
+        q = 1.0 / variance
+        values = [0.0] * 21 + [variance] * 6  # K_P (9), K_V (9), energy (3), variance (6)
+        for i, v in enumerate(mean[3:].tolist()):
+            energy = v * v + lambda_E
+            q_over_r = q / (lambda_R / energy)
+            k_P = math.sqrt(q_over_r)
+            values[4 * i], values[9 + 4 * i] = k_P, math.sqrt(q_over_r + 2.0 * k_P)
+            values[18 + i] = energy
+        out = np.array(values)
+        gains = out[:18].reshape(2, 3, 3)
         return ImpedanceCommand(
             x_des=mean[:3],
-            xd_des=xd_des,
-            K_P=_EYE3 * k_P,
-            K_V=_EYE3 * np.sqrt(q_over_r + 2.0 * k_P),
-            variance=np.full(6, variance),
-            energy=energy,
+            xd_des=mean[3:],
+            K_P=gains[0],
+            K_V=gains[1],
+            variance=out[21:],
+            energy=out[18:21],
         )
 
     def penalties(self, query) -> tuple[np.ndarray, np.ndarray]:
@@ -197,10 +206,6 @@ class UncertaintyAwarePolicy:
         m_v = self.gp.prior_mean[3:]
         q = np.full(3, 1.0 / p.signal_variance)
         return lqr_gains_diagonal(q, q, p.lambda_R / (m_v**2 + p.lambda_E))
-
-
-_EYE3 = np.eye(3)
-_EYE3.setflags(write=False)
 
 
 def _diag(diagonals: np.ndarray) -> np.ndarray:
