@@ -272,7 +272,8 @@ def test_the_wam_loop_queries_once_per_tick_and_logs_what_it_applied(wam):
 def test_the_loops_fast_paths_equal_the_checked_ones(wam):
     """The per-tick shortcuts against their checked or general forms, bit for bit:
     WamModel.state on the loop's float64 pair (one finiteness test) against lists (the full
-    checks), and the scene's joint accessors (slices) against MuJoCo's joint addresses."""
+    checks), the controller's torques_quiet against torques, and the scene's joint accessors
+    (slices) against MuJoCo's joint addresses."""
     from wam_mic.sim.scene import SceneConfig, build_scene
 
     rng = np.random.default_rng(3)
@@ -282,6 +283,15 @@ def test_the_loops_fast_paths_equal_the_checked_ones(wam):
         np.testing.assert_array_equal(getattr(fast, name), getattr(checked, name))
     with pytest.raises(InputError, match="qd"):
         wam.state(q, np.full(7, np.nan))
+
+    # ImpedanceController.torques_quiet, the loop's call inside one np.errstate.
+    controller = _controller(wam, ControlMode.UNIT_MASS, payload_force=(0.5, -0.3, 1.5))
+    command = _command(fast.x + rng.normal(0.0, 0.02, 3), k_P=80.0, k_V=12.0)
+    with np.errstate(over="ignore", invalid="ignore"):
+        quiet = controller.torques_quiet(q, qd, fast, command)
+    loud = controller.torques(q, qd, fast, command)
+    for a, b in zip(quiet, loud, strict=True):
+        np.testing.assert_array_equal(a, b)
 
     scene = build_scene(SceneConfig())
     data = mujoco.MjData(scene.model)

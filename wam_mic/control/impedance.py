@@ -213,17 +213,21 @@ class ImpedanceController:
         """
         # Finite but absurd inputs (1e300 m away) overflow to inf: caught, not warned.
         with np.errstate(over="ignore", invalid="ignore"):
-            # One cheap test of the whole command: a NaN or inf in either factor of a dot
-            # product makes it non-finite (NaN * 0 and inf * 0 are NaN); a finite command large
-            # enough to overflow it (entries beyond 1e154) falls back too, as its torques would.
-            if not math.isfinite(
-                np.vdot(command.K_P, command.K_V) + command.x_des.dot(command.xd_des)
-            ):
-                return self._fallback(state)
-            try:
-                return self._torques(q, qd, state, command)
-            except InputError:  # M not positive definite: no arm's, but a caller's mistake
-                return self._fallback(state)
+            return self.torques_quiet(q, qd, state, command)
+
+    def torques_quiet(self, q, qd, state: ArmState, command: ImpedanceCommand) -> ControlOutput:
+        """:meth:`torques` for a caller that holds ``np.errstate(over="ignore",
+        invalid="ignore")`` around all its ticks, as the simulation loop does: the same
+        torques, without entering that context at every tick (1-2 us of a 1 kHz tick)."""
+        # One cheap test of the whole command: a NaN or inf in either factor of a dot
+        # product makes it non-finite (NaN * 0 and inf * 0 are NaN); a finite command large
+        # enough to overflow it (entries beyond 1e154) falls back too, as its torques would.
+        if not math.isfinite(np.vdot(command.K_P, command.K_V) + command.x_des.dot(command.xd_des)):
+            return self._fallback(state)
+        try:
+            return self._torques(q, qd, state, command)
+        except InputError:  # M not positive definite: no arm's, but a caller's mistake
+            return self._fallback(state)
 
     def _torques(self, q, qd, state: ArmState, command: ImpedanceCommand) -> ControlOutput:
         c = self.config

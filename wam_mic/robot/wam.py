@@ -155,14 +155,17 @@ def operational_space(J: np.ndarray, M: np.ndarray, damping: float = 0.0) -> Ope
             definite, or, without ``damping``, ``J M^-1 J^T`` is singular to working precision
             (``J`` has lost rank).
     """
-    L, info = lapack.dpotrf(M, lower=1)
+    # Arguments by position (their names in the comments): f2py parses keywords at about
+    # 0.15 us a call, a sixth of the seven calls' overhead.
+    L, info = lapack.dpotrf(M, 1)  # lower
     if info != 0:
         raise InputError(f"M: not positive definite (Cholesky failed at pivot {info})")
-    A = blas.dtrsm(1.0, L, J.T, lower=1)
+    A = blas.dtrsm(1.0, L, J.T, 0, 1)  # side: left, lower
     if damping > 0.0:
-        inverse_inertia = blas.dsyrk(1.0, A, trans=1, beta=1.0, c=_damped_identity(len(J), damping))
+        # beta, c, trans
+        inverse_inertia = blas.dsyrk(1.0, A, 1.0, _damped_identity(len(J), damping), 1)
     else:
-        inverse_inertia = blas.dsyrk(1.0, A, trans=1)
+        inverse_inertia = blas.dsyrk(1.0, A, 0.0, None, 1)  # trans
     U, info = lapack.dpotrf(inverse_inertia)  # upper triangle, as dsyrk wrote it
     if info != 0 or (damping <= 0.0 and _lost_rank(U, inverse_inertia)):
         raise InputError(
@@ -171,7 +174,7 @@ def operational_space(J: np.ndarray, M: np.ndarray, damping: float = 0.0) -> Ope
         )
     U_inv, _ = lapack.dtrtri(U)
     return OperationalSpace(
-        Lambda=U_inv.dot(U_inv.T), M_inv_JT=blas.dtrsm(1.0, L, A, lower=1, trans_a=1)
+        Lambda=U_inv.dot(U_inv.T), M_inv_JT=blas.dtrsm(1.0, L, A, 0, 1, 1)  # lower, trans_a
     )
 
 

@@ -176,7 +176,7 @@ def simulate_wam(
     # Set the EE force only where it is on, and on the tick after a pulse ends (to zero it):
     # with no pulses the loop never calls it.
     pushed = np.any(f_ext != 0.0, axis=1)
-    set_force = pushed | np.r_[False, pushed[:-1]]
+    set_force = (pushed | np.r_[False, pushed[:-1]]).tolist()  # Python bools: cheap per tick
     # The log, allocated once and filled in place.
     log_q, log_qd, log_tau = (np.empty((n_ticks, 7)) for _ in range(3))
     log_x, log_xd, log_u = (np.empty((n_ticks, 3)) for _ in range(3))
@@ -205,31 +205,34 @@ def simulate_wam(
     # A shaper that only measures changes no command: measured from the log after the loop.
     meter = shaper if isinstance(shaper, GainShaper) and not shaper.active else None
     shaping = shaper if meter is None else None
-    for n in range(n_ticks):
-        q = scene.joint_positions(data)
-        qd = scene.joint_velocities(data)
-        p_hand = hand_positions[n]
-        scene.set_hand(data, p_hand, pose_human=False)  # the body is visual: posed on replay
-        command = policy(inputs[n]) if n else first
-        state = robot.state(q, qd)
-        if shaping is not None:
-            command = shaping(command, state.x, state.xd)
-        out = controller.torques(q, qd, state, command)
-        scene.set_torques(data, out.tau)
-        if set_force[n]:
-            scene.apply_ee_force(data, f_ext[n])
-        log_q[n], log_qd[n], log_tau[n] = q, qd, out.tau
-        log_x[n], log_xd[n], log_u[n] = state.x, state.xd, out.u
-        log_bag[n] = data.qpos[bag]
-        log_saturated[n] = out.saturated
-        log_x_des[n], log_xd_des[n] = command.x_des, command.xd_des
-        log_K_P[n], log_K_V[n] = command.K_P, command.K_V
-        log_variance[n], log_energy[n] = command.variance, command.energy
-        mujoco.mj_step(model, data)
-        if monitor is not None and n % sample_every == 0:
-            monitor.sample(time[n], scene, data, state, command, p_hand)
-        if progress is not None and n % report_every == 0:
-            progress(n / n_ticks)
+    # The controller's overflow guard held once around all ticks (see torques_quiet): a
+    # policy's or the controller's overflow on absurd numbers is caught, not warned.
+    with np.errstate(over="ignore", invalid="ignore"):
+        for n in range(n_ticks):
+            q = scene.joint_positions(data)
+            qd = scene.joint_velocities(data)
+            p_hand = hand_positions[n]
+            scene.set_hand(data, p_hand, pose_human=False)  # the body is visual: posed on replay
+            command = policy(inputs[n]) if n else first
+            state = robot.state(q, qd)
+            if shaping is not None:
+                command = shaping(command, state.x, state.xd)
+            out = controller.torques_quiet(q, qd, state, command)
+            scene.set_torques(data, out.tau)
+            if set_force[n]:
+                scene.apply_ee_force(data, f_ext[n])
+            log_q[n], log_qd[n], log_tau[n] = q, qd, out.tau
+            log_x[n], log_xd[n], log_u[n] = state.x, state.xd, out.u
+            log_bag[n] = data.qpos[bag]
+            log_saturated[n] = out.saturated
+            log_x_des[n], log_xd_des[n] = command.x_des, command.xd_des
+            log_K_P[n], log_K_V[n] = command.K_P, command.K_V
+            log_variance[n], log_energy[n] = command.variance, command.energy
+            mujoco.mj_step(model, data)
+            if monitor is not None and n % sample_every == 0:
+                monitor.sample(time[n], scene, data, state, command, p_hand)
+            if progress is not None and n % report_every == 0:
+                progress(n / n_ticks)
     if meter is not None:
         meter.measure(log_x, log_x_des, log_K_P)
     if progress is not None:
