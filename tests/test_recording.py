@@ -532,3 +532,14 @@ def test_live_stream_sends_the_wam_run_while_it_simulates(tmp_path):
     np.testing.assert_allclose(times, np.arange(0.0, 0.5 + 1e-9, 0.05), atol=1e-9)
     logged = np.diagonal(result.log.command.K_P[::50], axis1=1, axis2=2)
     np.testing.assert_allclose(np.reshape(stiffness, logged.shape), logged)
+
+
+def test_the_injected_energy_is_recorded_as_its_running_integral(wam):
+    result, path = wam
+    time, values = _series(_store(path), f"/{entities.PASSIVITY}", "Scalars:scalars")
+    ticks = recording.logged_ticks(result.log)
+    np.testing.assert_allclose(time, result.log.time[ticks] - result.log.time[0], atol=1e-9)
+    dt = result.log.time[1] - result.log.time[0]
+    injected = np.cumsum(np.clip(result.injected_power, 0.0, None)) * dt
+    np.testing.assert_allclose(values.reshape(-1), injected[ticks], rtol=1e-12, atol=1e-15)
+    assert injected[-1] == pytest.approx(result.summary["passivity"]["injected_energy_J_per_kg"])

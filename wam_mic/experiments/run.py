@@ -69,6 +69,11 @@ class RunResult:
     scene: Scene | None = None
     """The MuJoCo scene the WAM ran in (``None`` for the unit mass): what a review replays
     the log in, without building its own."""
+    injected_power: np.ndarray | None = None
+    """Power the time-varying stiffness injected at each tick, shape (N,), [W/kg]
+    (:class:`wam_mic.safety.GainShaper`)."""
+    tank_level: np.ndarray | None = None
+    """The energy tank's level after each tick, shape (N,), [J/kg]; NaN without a tank."""
     unperturbed: TickLog | None = None
     """The same run without its perturbations (``None`` if it has none): the reference of
     each pulse's deviation and recovery."""
@@ -336,7 +341,19 @@ def run(
     else:
         summary["limits"] = metrics.ee_peaks(log)
     summary["status"], summary["status_reasons"] = metrics.status(summary)
-    return RunResult(scenario, log, reference, demos, policy, points, summary, scene, unperturbed)
+    return RunResult(
+        scenario,
+        log,
+        reference,
+        demos,
+        policy,
+        points,
+        summary,
+        scene,
+        injected_power=shaper.power,
+        tank_level=shaper.tank,
+        unperturbed=unperturbed,
+    )
 
 
 def _check_fits(scenario: Scenario, duration: float, dt: float, max_ticks: int | None) -> None:

@@ -47,6 +47,7 @@ ERROR_VELOCITY = "plots/tracking_error/velocity"
 PERTURBATION_FORCE = "plots/perturbation_force"
 JOINT_TORQUE = "plots/joint_torque"
 JOINT_TORQUE_RATIO = "plots/joint_torque_ratio"
+PASSIVITY = "plots/passivity"
 VIDEO = "video/side"
 SUMMARY = "run/summary"
 

@@ -26,6 +26,8 @@ frame's origin in the world, so they are logged in task coordinates [m]):
 ``plots/perturbation_force``                ``f_ext`` [N], when the scenario perturbs
 ``plots/joint_torque``                      WAM runs: ``tau`` [N m], joint1..joint7
 ``plots/joint_torque_ratio``                WAM runs: ``tau / tau_max`` [-]: +-1 is the limit
+``plots/passivity``                         energy the varying stiffness injected so far, and
+                                            the energy tank's level when on [J/kg]
 ``video/side``                              with a video: the MuJoCo "side" camera's frames
 ``run/summary``                             ``summary.json`` (static text)
 ==========================================  ====================================================
@@ -81,6 +83,7 @@ from wam_mic.review.entities import (
     JOINT_COLORS,
     JOINT_TORQUE,
     JOINT_TORQUE_RATIO,
+    PASSIVITY,
     PATHS,
     PERTURBATION,
     PERTURBATION_FORCE,
@@ -191,6 +194,8 @@ def blueprint(
     ]
     if np.any(result.log.f_ext != 0.0):
         details.append(rrb.TimeSeriesView(origin=PERTURBATION_FORCE, name="Perturbation [N]"))
+    if result.injected_power is not None:
+        details.append(rrb.TimeSeriesView(origin=PASSIVITY, name="Injected energy, tank [J/kg]"))
     if result.log.tau is not None:
         details.append(rrb.TimeSeriesView(origin=JOINT_TORQUE_RATIO, name="Torque / limit [-]"))
         details.append(rrb.TimeSeriesView(origin=JOINT_TORQUE, name="Joint torque [N m]"))
@@ -238,6 +243,8 @@ def log_run(
         _log_bodies(recording, scene, log, ticks, index)
     _log_task_space(recording, result, ticks, index)
     _log_series(recording, log, ticks, index)
+    if result.injected_power is not None:
+        _log_passivity(recording, result, ticks, index)
     recording.log(
         SUMMARY,
         rr.TextDocument(
@@ -440,6 +447,21 @@ def _log_series(recording, log, ticks, index) -> None:
         tau = log.tau[ticks]
         _series(recording, JOINT_TORQUE, index, tau, joints, JOINT_COLORS)
         _series(recording, JOINT_TORQUE_RATIO, index, tau / log.tau_max, joints, JOINT_COLORS)
+
+
+def _log_passivity(recording, result: RunResult, ticks, index) -> None:
+    """The energy the varying stiffness injected so far (the running integral of the
+    positive part of its power: sampled, it keeps every spike's energy) and the tank's
+    level when there is a tank, [J/kg]."""
+    assert result.injected_power is not None and result.tank_level is not None
+    dt = float(result.log.time[1] - result.log.time[0]) if len(result.log) > 1 else 0.0
+    injected = np.cumsum(np.clip(result.injected_power, 0.0, None)) * dt
+    columns, names = [injected[ticks]], ["injected energy"]
+    if not np.all(np.isnan(result.tank_level)):
+        columns.append(result.tank_level[ticks])
+        names.append("tank")
+    colors = [(214, 39, 40), (31, 119, 180)][: len(names)]
+    _series(recording, PASSIVITY, index, np.stack(columns, axis=1), names, colors)
 
 
 def new_recording() -> rr.RecordingStream:
