@@ -1,4 +1,4 @@
-"""Gaussian mixture model, fitted by scikit-learn's EM, and Gaussian mixture regression (GMR)."""
+"""Gaussian mixture model, fitted by scikit-learn's EM from our start (GMR: ``gmr``)."""
 
 from __future__ import annotations
 
@@ -7,14 +7,13 @@ import operator
 import warnings
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import NamedTuple
 
 import numpy as np
-import scipy.linalg
 from scipy.special import logsumexp
 
 from wam_mic._validate import finite_array, positive_scalar, spd_matrix
 from wam_mic.errors import InputError
+from wam_mic.learning.gmr import Conditional, Conditioner, check_indices, log_joint
 
 _LOG_2PI = math.log(2.0 * math.pi)
 # Added to every component's effective sample count in the M-step, as scikit-learn does, so a
@@ -34,15 +33,6 @@ class GMMInit(Enum):
     """Calinon's time-based seeding: each sequence of consecutive samples (see ``lengths``) is
     cut into ``n_components`` segments of equal duration, and segment ``k`` of every sequence
     seeds component ``k``. Deterministic (``seed`` is unused); suited to trajectories."""
-
-
-class Conditional(NamedTuple):
-    """A Gaussian approximation of the GMR conditional ``p(x_out | x_in)``."""
-
-    mean: np.ndarray
-    """Conditional mean, shape (D_out,) or (M, D_out), units of the output dimensions."""
-    covariance: np.ndarray
-    """Full conditional covariance, shape (D_out, D_out) or (M, D_out, D_out)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -138,7 +128,7 @@ class GaussianMixture:
         resp[np.arange(X.shape[0]), labels] = 1.0
         weights, means, covariances = _m_step(X, resp, reg_covar)
         chol = _cholesky_all(covariances)
-        log_norm = logsumexp(_log_joint(X, weights, means, chol), axis=1)
+        log_norm = logsumexp(log_joint(X, weights, means, chol), axis=1)
         return cls(weights, means, covariances, log_likelihood=float(np.mean(log_norm)))
 
     @classmethod
@@ -231,7 +221,7 @@ class GaussianMixture:
         weights, means = em.weights_, em.means_
         covariances = 0.5 * (em.covariances_ + np.swapaxes(em.covariances_, 1, 2))
         log_likelihood = np.mean(
-            logsumexp(_log_joint(X, weights, means, _cholesky_all(covariances)), axis=1)
+            logsumexp(log_joint(X, weights, means, _cholesky_all(covariances)), axis=1)
         )
         return cls(
             weights,
@@ -247,13 +237,13 @@ class GaussianMixture:
     def log_density(self, X) -> np.ndarray:
         """Log probability density ``log p(x)`` of each row of ``X`` (N, D), shape (N,)."""
         X = self._check_points(X, "X")
-        return logsumexp(_log_joint(X, self.weights, self.means, self._chol), axis=1)
+        return logsumexp(log_joint(X, self.weights, self.means, self._chol), axis=1)
 
     def responsibilities(self, X) -> np.ndarray:
         """Posterior component probabilities ``p(k | x)`` of each row of ``X`` (N, D), shape
         (N, K), computed in log space so every row sums to 1 however far ``x`` is."""
         X = self._check_points(X, "X")
-        log_prob = _log_joint(X, self.weights, self.means, self._chol)
+        log_prob = log_joint(X, self.weights, self.means, self._chol)
         return np.exp(log_prob - logsumexp(log_prob, axis=1, keepdims=True))
 
     # -------------------------------------------------------------- regression
@@ -297,7 +287,7 @@ class GaussianMixture:
     def conditioner(self, input_indices) -> Conditioner:
         """The :class:`Conditioner` of ``input_indices`` (as for :meth:`condition`), built on
         the first call and kept: the query-independent terms of GMR on those inputs."""
-        indices = _check_indices(input_indices, self.dim)
+        indices = check_indices(input_indices, self.dim)
         key = tuple(indices.tolist())
         conditioner = self._cache.get(key)
         if conditioner is None:
@@ -313,172 +303,7 @@ class GaussianMixture:
         return X
 
 
-class Conditioner:
-    """GMR on one set of input dimensions of a :class:`GaussianMixture`, with every term that
-    does not depend on the query computed once.
-
-    Get one from :meth:`GaussianMixture.conditioner`. :meth:`condition` is the general path:
-    checked input, any batch, scaled so that no finite query overflows. :meth:`one` is the
-    per-tick path for a single query: the same formulas without the checks, in a dozen small
-    array operations on terms prepared here. The two agree to round-off (tests/test_gmm.py).
-    Immutable: every array is read-only.
-    """
-
-    def __init__(self, mixture: GaussianMixture, input_indices) -> None:
-        indices = _check_indices(input_indices, mixture.dim)
-        outputs = np.setdiff1d(np.arange(mixture.dim), indices)
-        n_in, n_out, K = indices.size, outputs.size, mixture.n_components
-        chol_in = np.empty((K, n_in, n_in))
-        gain = np.empty((K, n_out, n_in))
-        covariance_cond = np.empty((K, n_out, n_out))
-        whiten = np.empty((K, n_in, n_in))
-        log_det = np.empty(K)
-        for k in range(K):
-            sigma = mixture.covariances[k]
-            sigma_oi = sigma[np.ix_(outputs, indices)]
-            chol_in[k] = np.linalg.cholesky(sigma[np.ix_(indices, indices)])
-            gain[k] = scipy.linalg.cho_solve((chol_in[k], True), sigma_oi.T).T
-            schur = sigma[np.ix_(outputs, outputs)] - gain[k] @ sigma_oi.T
-            covariance_cond[k] = 0.5 * (schur + schur.T)
-            log_det[k] = np.sum(np.log(np.diag(chol_in[k])))
-            whiten[k] = scipy.linalg.solve_triangular(chol_in[k], np.eye(n_in), lower=True)
-        self.input_indices = indices
-        """The conditioned dimensions, shape (D_in,)."""
-        self.output_indices = outputs
-        """The predicted dimensions, the others in increasing order, shape (D_out,)."""
-        self.means_in = mixture.means[:, indices]
-        """``mu_k^I``, shape (K, D_in)."""
-        self.means_out = mixture.means[:, outputs]
-        """``mu_k^O``, shape (K, D_out)."""
-        self.chol_in = chol_in
-        """Lower Cholesky factors ``L_k`` of ``Sigma_k^{II}``, shape (K, D_in, D_in)."""
-        self.log_const = np.log(mixture.weights) - log_det - 0.5 * n_in * _LOG_2PI
-        """``log w_k - log det L_k - D_in/2 log 2 pi``, shape (K,)."""
-        self.gain = gain
-        """``Sigma_k^{OI} (Sigma_k^{II})^-1``, shape (K, D_out, D_in)."""
-        self.covariance_cond = covariance_cond
-        """``Sigma_k^{O|I} = Sigma_k^{OO} - gain_k Sigma_k^{IO}``, shape (K, D_out, D_out)."""
-        # For one(): [L_k^-1; gain_k] stacked, so one batched product of (x - mu_k^I) gives
-        # the whitened differences and the component means' offsets together.
-        self._whiten_gain = np.concatenate([whiten, gain], axis=1)
-        self._covariance_cond_flat = covariance_cond.reshape(K, n_out * n_out)
-        # Within this distance of every mu_k^I (data units), no product in one() can exceed
-        # ~1e200, so none overflows; farther queries (~1e97 m for mm-scale covariances) take
-        # the scaled path.
-        self.fast_limit = 1e100 / max(1.0, float(np.max(np.abs(self._whiten_gain))))
-        """Largest ``max |x_in - mu_k^I|`` that :meth:`one` computes itself, data units."""
-        for value in vars(self).values():
-            if isinstance(value, np.ndarray):
-                value.setflags(write=False)
-
-    def condition(self, x_in) -> Conditional:
-        """:meth:`GaussianMixture.condition` on these inputs: ``x_in`` of shape (D_in,) or
-        (M, D_in), checked; raises :class:`InputError` as that method does."""
-        n_in = self.input_indices.size
-        x = finite_array(x_in, "x_in", ndim=(1, 2))
-        single = x.ndim == 1
-        x = np.atleast_2d(x)
-        if x.shape[1] != n_in:
-            raise InputError(
-                f"x_in: expected {n_in} values per query (len(input_indices)), got {x.shape[1]}"
-            )
-        if x.shape[0] == 0:
-            raise InputError("x_in: the batch of queries is empty")
-        diff = x[:, None, :] - self.means_in[None]  # (M, K, D_in)
-        log_prob = self.log_const - 0.5 * _squared_mahalanobis(diff, self.chol_in)
-        log_h = log_prob - logsumexp(log_prob, axis=1, keepdims=True)
-        h = np.exp(log_h)  # (M, K), rows sum to 1
-        mean_k = self.means_out + np.einsum("koi,mki->mko", self.gain, diff)
-        mean = np.einsum("mk,mko->mo", h, mean_k)
-        deviation = np.sqrt(h)[:, :, None] * (mean_k - mean[:, None, :])
-        covariance = np.einsum("mk,kij->mij", h, self.covariance_cond) + np.einsum(
-            "mki,mkj->mij", deviation, deviation
-        )
-        covariance = 0.5 * (covariance + np.swapaxes(covariance, 1, 2))
-        bad = ~(np.all(np.isfinite(mean), axis=1) & np.all(np.isfinite(covariance), axis=(1, 2)))
-        if np.any(bad):
-            i = int(np.flatnonzero(bad)[0])
-            raise InputError(
-                f"x_in: query {i} (max |x_in| = {np.max(np.abs(x[i])):.3g}) is so far from the "
-                "mixture that the conditional mean overflows float64"
-            )
-        if single:
-            return Conditional(mean[0], covariance[0])
-        return Conditional(mean, covariance)
-
-    def one(self, x_in: np.ndarray) -> Conditional:
-        """GMR at one query, the per-tick path: ``x_in`` a float array of shape (D_in,), not
-        checked (a batch or a wrong length gives a wrong result or a NumPy error).
-
-        The formulas of :meth:`GaussianMixture.condition`, with the Mahalanobis terms as
-        ``|L_k^-1 (x - mu_k^I)|^2`` by the inverse factors prepared on construction, and
-        without scaling. A query farther than :attr:`fast_limit` from some ``mu_k^I``, or
-        one holding a NaN, is handed to :meth:`condition`, which computes it robustly or
-        raises.
-
-        Returns:
-            ``Conditional(mean, covariance)``, shapes (D_out,) and (D_out, D_out).
-        """
-        diff = x_in - self.means_in  # (K, D_in)
-        if not np.abs(diff).max() <= self.fast_limit:  # also false for a NaN
-            return self.condition(x_in)
-        n_in = diff.shape[1]
-        y = np.matmul(self._whiten_gain, diff[:, :, None])[:, :, 0]  # (K, D_in + D_out)
-        z = y[:, :n_in]
-        log_prob = self.log_const - 0.5 * np.einsum("ki,ki->k", z, z)
-        h = np.exp(log_prob - log_prob.max())
-        h /= h.sum()
-        mean_k = self.means_out + y[:, n_in:]
-        mean = h @ mean_k
-        deviation = mean_k - mean
-        n_out = mean.shape[0]
-        covariance = (h @ self._covariance_cond_flat).reshape(n_out, n_out) + (
-            deviation.T * h
-        ) @ deviation
-        return Conditional(mean, 0.5 * (covariance + covariance.T))
-
-
 # ---------------------------------------------------------------------- helpers
-
-
-def _squared_mahalanobis(diff: np.ndarray, chol: np.ndarray) -> np.ndarray:
-    """``diff[m, k]^T Sigma_k^-1 diff[m, k]`` for ``diff`` (M, K, D) and lower Cholesky factors
-    ``chol`` (K, D, D), shape (M, K); may be +inf, never NaN, for any finite ``diff``.
-
-    Each query's differences are divided by ``s = max(1, max |diff|)`` before the triangular
-    solves and the result multiplied by ``s^2``, so nothing overflows before the final
-    product. If that product overflows for every component of a query, every log density is
-    -inf and only the ordering survives: the smallest scaled distance gets 0, the rest +inf,
-    which hands the query to the nearest component in the Mahalanobis sense.
-    """
-    scale = np.maximum(np.max(np.abs(diff), axis=(1, 2)), 1.0)  # (M,)
-    scaled = diff / scale[:, None, None]
-    q = np.empty(diff.shape[:2])
-    for k in range(chol.shape[0]):
-        z = scipy.linalg.solve_triangular(
-            chol[k], scaled[:, k, :].T, lower=True, check_finite=False
-        )
-        q[:, k] = np.sum(z * z, axis=0)
-    with np.errstate(over="ignore", invalid="ignore"):
-        squared = (scale * scale)[:, None] * q
-    squared[q == 0.0] = 0.0  # a query on a component's mean, even when scale^2 overflowed
-    overflow = ~np.any(np.isfinite(squared), axis=1)
-    if np.any(overflow):
-        q_over = q[overflow]
-        squared[overflow] = np.where(q_over == q_over.min(axis=1, keepdims=True), 0.0, np.inf)
-    return squared
-
-
-def _log_joint(X: np.ndarray, weights, means, chol) -> np.ndarray:
-    """``log w_k + log N(x_n | mu_k, Sigma_k)`` for ``X`` (N, D), shape (N, K)."""
-    diff = X[:, None, :] - means[None]
-    log_det = np.sum(np.log(np.diagonal(chol, axis1=1, axis2=2)), axis=1)
-    return (
-        np.log(weights)
-        - log_det
-        - 0.5 * X.shape[1] * _LOG_2PI
-        - 0.5 * _squared_mahalanobis(diff, chol)
-    )
 
 
 def _m_step(X: np.ndarray, resp: np.ndarray, reg_covar: float):
@@ -525,24 +350,6 @@ def _check_data(X, n_components, reg_covar) -> tuple[np.ndarray, int, float]:
     if X.shape[0] < n_components:
         raise InputError(f"X: {X.shape[0]} samples, fewer than n_components = {n_components}")
     return X, n_components, reg_covar
-
-
-def _check_indices(input_indices, dim: int) -> np.ndarray:
-    raw = np.asarray(input_indices)
-    if raw.ndim != 1 or raw.size == 0 or not np.issubdtype(raw.dtype, np.integer):
-        raise InputError(
-            f"input_indices: expected a non-empty 1-D sequence of integers, got {input_indices!r}"
-        )
-    indices = raw.astype(int)
-    if np.any(indices < 0) or np.any(indices >= dim):
-        raise InputError(
-            f"input_indices: each index must lie in [0, {dim}), got {indices.tolist()}"
-        )
-    if np.unique(indices).size != indices.size:
-        raise InputError(f"input_indices: repeated index in {indices.tolist()}")
-    if indices.size >= dim:
-        raise InputError(f"input_indices: all {dim} dimensions are inputs; none is left to predict")
-    return indices
 
 
 def _time_based_labels(n_samples: int, n_components: int, lengths) -> np.ndarray:
