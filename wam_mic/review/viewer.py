@@ -26,8 +26,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from wam_mic.errors import InputError
+from wam_mic.review.blueprint import blueprint
 from wam_mic.review.entities import DEFAULT_RATE
-from wam_mic.review.recording import blueprint, log_run, log_video, new_recording, run_scene
+from wam_mic.review.recording import log_run, log_video, new_recording, run_scene
 
 if TYPE_CHECKING:
     from wam_mic.experiments.run import RunResult
