@@ -303,3 +303,20 @@ def test_the_loops_fast_paths_equal_the_checked_ones(wam):
     positions[:] = velocities[:] = 0.0  # copies: the simulation's state is untouched
     assert np.all(scene.joint_positions(data) == data.qpos[scene.qpos_adr])
     assert np.any(data.qpos[scene.qpos_adr] != 0.0) and np.any(data.qvel[scene.dof_adr] != 0.0)
+
+
+def test_the_posture_torque_skips_the_limit_push_only_where_it_is_zero(wam):
+    """Inside the free range the push is skipped (tested in Python floats): bit for bit the
+    clipped formula there, in the margins and beyond, and NaN stays NaN."""
+    controller = _controller(wam, ControlMode.UNIT_MASS)
+    c = controller.config
+    rng = np.random.default_rng(7)
+    low, high = wam.q_min + c.limit_margin, wam.q_max - c.limit_margin
+    for spread in (0.1, 0.1, 1.0, 1.0, 3.0, 3.0):
+        q, qd = wam.q_home + rng.normal(0.0, spread, 7), rng.normal(0.0, 0.5, 7)
+        expected = c.K_null * (controller.q_posture - q) - c.D_null * qd
+        expected += c.K_limit * (np.minimum(np.maximum(q, low), high) - q)
+        np.testing.assert_array_equal(controller._posture_torque(q, qd), expected)
+    q = wam.q_home.copy()
+    q[3] = np.nan
+    assert np.isnan(controller._posture_torque(q, np.zeros(7))[3])

@@ -193,14 +193,21 @@ class ImpedanceController:
         self._tau_min = -self.tau_max
         self._q_free_min = self.q_min + c.limit_margin  # the limit push acts below / above
         self._q_free_max = self.q_max - c.limit_margin
+        self._free_range = list(
+            zip(self._q_free_min.tolist(), self._q_free_max.tolist(), strict=True)
+        )
 
     def _posture_torque(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         c = self.config
         tau_0 = c.K_null * (self.q_posture - q) - c.D_null * qd
         # Push out of the margin near each limit: clipping q to the free range moves it by
-        # (q_min + margin - q) below it, -(q - (q_max - margin)) above it, 0 inside.
-        q_free = np.minimum(np.maximum(q, self._q_free_min), self._q_free_max)
-        tau_0 += c.K_limit * (q_free - q)
+        # (q_min + margin - q) below it, -(q - (q_max - margin)) above it, 0 inside. Inside
+        # (the common tick, tested in Python floats) the push is exactly 0: skipped.
+        for value, (low, high) in zip(q.tolist(), self._free_range, strict=True):
+            if not low <= value <= high:  # also a NaN
+                q_free = np.minimum(np.maximum(q, self._q_free_min), self._q_free_max)
+                tau_0 += c.K_limit * (q_free - q)
+                break
         return tau_0
 
     def torques(self, q, qd, state: ArmState, command: ImpedanceCommand) -> ControlOutput:
