@@ -6,7 +6,7 @@ import pytest
 
 from wam_mic import InputError
 from wam_mic.policy import ImpedanceCommand
-from wam_mic.safety import GainShaper, SafetyConfig
+from wam_mic.safety import GainShaper, SafetyConfig, passivity
 
 DT = 1e-3
 
@@ -101,8 +101,13 @@ def _random_run(n: int, seed: int = 0):
     return rng.normal(0.0, 0.05, size=(n, 3)), rng.normal(0.0, 0.05, size=(n, 3)), K_P
 
 
-def test_an_inactive_shaper_measured_after_the_run_equals_it_tick_by_tick_bit_for_bit():
-    # The loops skip an inactive shaper per tick and call measure() on the log instead.
+@pytest.mark.parametrize("chunk", [7, 500, 1 << 15])
+def test_an_inactive_shaper_measured_after_the_run_equals_it_tick_by_tick_bit_for_bit(
+    chunk, monkeypatch
+):
+    # The loops skip an inactive shaper per tick and call measure() on the log instead, which
+    # works through the ticks in chunks (some here shorter than the run, one not).
+    monkeypatch.setattr(passivity, "_CHUNK", chunk)
     n = 500
     x, x_des, K_P = _random_run(n)
     by_tick, afterwards = GainShaper(SafetyConfig(), DT, n), GainShaper(SafetyConfig(), DT, n)

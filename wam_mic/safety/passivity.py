@@ -144,7 +144,14 @@ class GainShaper:
         if n == 0:
             return
         self.power[0] = 0.0
-        self.power[1:] = _injected(x[1:] - x_des[1:], K_P[1:] - K_P[:-1]) / self.dt
+        # In chunks of ticks: the element-wise formula's temporaries stay a few MB at any
+        # length (a 10-minute run at 1 kHz would hold about 100 MB of them at once).
+        for start in range(1, n, _CHUNK):
+            ticks = slice(start, min(start + _CHUNK, n))
+            previous = slice(start - 1, ticks.stop - 1)
+            self.power[ticks] = (
+                _injected(x[ticks] - x_des[ticks], K_P[ticks] - K_P[previous]) / self.dt
+            )
         self._n = n
         self._K_P, self._K_V = np.array(K_P[-1]), None
 
@@ -168,6 +175,10 @@ class GainShaper:
         falling stiffness took out. With the tank it is at most the tank's first fill plus the
         recycled dissipation."""
         return float(np.sum(self.power) * self.dt)
+
+
+_CHUNK = 1 << 15
+"""Ticks per chunk of :meth:`GainShaper.measure`."""
 
 
 def _injected(e: np.ndarray, dK: np.ndarray):

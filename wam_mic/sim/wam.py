@@ -235,6 +235,7 @@ def simulate_wam(
                 progress(n / n_ticks)
     if meter is not None:
         meter.measure(log_x, log_x_des, log_K_P)
+    log_bag[:, :3] -= scene.task_frame_origin  # to the task frame, in place (no N x 7 copy)
     if progress is not None:
         progress(1.0)
     return TickLog(
@@ -250,6 +251,6 @@ def simulate_wam(
         tau=log_tau,
         tau_max=robot.tau_max.copy(),
         saturated=log_saturated,
-        bag_pose=log_bag - np.r_[scene.task_frame_origin, np.zeros(4)],
+        bag_pose=log_bag,
         mujoco_warnings=scene.warnings(data),
     )
