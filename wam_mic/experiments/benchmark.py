@@ -19,6 +19,13 @@ less. Every time is the best of five means over repeated calls.
   penalties.
 - Accuracy (not a timing): the largest relative difference of the low-rank policy's ``K_P``
   and ``K_V`` from the exact one's over every demonstrated sample and p1-p3.
+- The loop: the WAM loop's wall time per tick and its real-time factor, as
+  :func:`wam_mic.experiments.run.run` measures them (its summary's ``wall_time_s`` over its
+  ticks), for ``transport`` with the GP every tick and at ``policy.rate = 100``, with all five
+  demonstrations (N = 4005) at both rates, and ``gmm_comparison`` (GMR every tick), against
+  the physics alone in the same scene over the same ticks: ``mj_step``, the Pinocchio state
+  and the impedance controller with a constant command, no policy. Cases and baseline
+  alternate, best of three each; the ratio ours / physics says what the policy costs.
 """
 
 from __future__ import annotations
@@ -185,6 +192,90 @@ def _line(what: str, ours: float, baseline: float, name: str, target: str = "") 
     return f"{what:<36} ours {show(ours)}   {name:<7} {show(baseline)}   {ratio}   {target}"
 
 
+LOOP_CASES = (
+    ("transport, GP every tick", "transport", 1000.0, 1, 10.0),
+    ("transport, GP at 100 Hz", "transport", 100.0, 1, 15.0),
+    ("transport, N = 4005, every tick", "transport", 1000.0, 5, 5.0),
+    ("transport, N = 4005, at 100 Hz", "transport", 100.0, 5, 15.0),
+    ("gmm_comparison, GMR every tick", "gmm_comparison", 1000.0, 1, 5.0),
+)
+"""The loop's cases: label, scenario, ``policy.rate`` [Hz], ``demonstrations.gp_uses``, and
+the real-time factor the performance issue asks of it."""
+
+
+def physics_per_tick(scenario) -> float:
+    """Wall time per tick [s] of the WAM loop without a policy: ``scenario``'s scene, hand and
+    duration, the arm held by a constant command (the far-field command at the first hand
+    position's desired state), no shaper."""
+    import dataclasses
+
+    from wam_mic.control.impedance import ControllerConfig, ControlMode
+    from wam_mic.demos.format import load_demonstration
+    from wam_mic.experiments.run import far_field_command, gp_policy, played_back, scene_config
+    from wam_mic.sim.playback import HandPlayback
+    from wam_mic.sim.scene import build_scene
+    from wam_mic.sim.wam import WamRunConfig, simulate_wam
+
+    demos = tuple(load_demonstration(p) for p in scenario.demonstration_paths())
+    reference = played_back(demos[scenario.demonstrations.playback])
+    gp = gp_policy(scenario, demos)
+    command = dataclasses.replace(far_field_command(gp), x_des=gp(reference.hand[0]).x_des)
+    scene = build_scene(scene_config(scenario))
+    mode = ControlMode(scenario.plant.compensation)
+    start = time.perf_counter()
+    log = simulate_wam(
+        lambda hand: command,
+        HandPlayback(reference.time, reference.hand),
+        scene=scene,
+        config=WamRunConfig(controller=ControllerConfig(mode=mode)),
+        duration=scenario.duration,
+    )
+    return (time.perf_counter() - start) / len(log)
+
+
+def loop_per_tick(scenario) -> float:
+    """Wall time per tick [s] of :func:`~wam_mic.experiments.run.run` on ``scenario``: its
+    summary's ``wall_time_s`` (the simulation alone, not the fit) over its ticks."""
+    from wam_mic.experiments.run import run
+
+    summary = run(scenario).summary
+    return summary["wall_time_s"] / summary["ticks"]
+
+
+def loop_cases(repeats: int = 3):
+    """``(label, ours, physics, target)`` per case of :data:`LOOP_CASES`: the best of
+    ``repeats`` per-tick times [s] of the loop and of :func:`physics_per_tick`, alternated."""
+    import dataclasses
+
+    from wam_mic.experiments.scenario import load_scenario
+
+    rows = []
+    for label, name, rate, gp_uses, target in LOOP_CASES:
+        scenario = load_scenario(name)
+        scenario = dataclasses.replace(
+            scenario,
+            policy=dataclasses.replace(scenario.policy, rate=rate),
+            demonstrations=dataclasses.replace(scenario.demonstrations, gp_uses=gp_uses),
+            # The probes' GMM baseline is fitted after the loop; not needed here.
+            uncertainty=dataclasses.replace(scenario.uncertainty, compare_baseline=False),
+        )
+        ours, physics = [], []
+        for _ in range(repeats):
+            ours.append(loop_per_tick(scenario))
+            physics.append(physics_per_tick(scenario))
+        rows.append((label, min(ours), min(physics), target))
+    return rows
+
+
+def _loop_line(label: str, ours: float, physics: float, dt: float, target: float) -> str:
+    """``label: ours X us/tick (RTF) physics Y us/tick (RTF) physics / ours = Z target``."""
+    return (
+        f"loop, {label:<30} ours {1e6 * ours:6.1f} us/tick (RTF {dt / ours:5.1f})   physics "
+        f"{1e6 * physics:6.1f} us/tick (RTF {dt / physics:5.1f})   physics / ours = "
+        f"{physics / ours:5.2f}   target RTF >= {target:g}"
+    )
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.parse_args(argv)
@@ -224,6 +315,8 @@ def main(argv: list[str] | None = None) -> None:
     )
     gmr, care = gmr_against_care(demos, gmm)
     print(_line("GMR + gains query", gmr, care, "CARE", "target >= 4 (one scipy CARE, 6x6)"))
+    for label, ours, physics, target in loop_cases():
+        print(_loop_line(label, ours, physics, 1e-3, target))
 
 
 if __name__ == "__main__":
