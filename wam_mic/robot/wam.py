@@ -174,7 +174,8 @@ def operational_space(J: np.ndarray, M: np.ndarray, damping: float = 0.0) -> Ope
         )
     U_inv, _ = lapack.dtrtri(U)
     return OperationalSpace(
-        Lambda=U_inv.dot(U_inv.T), M_inv_JT=blas.dtrsm(1.0, L, A, 0, 1, 1)  # lower, trans_a
+        Lambda=U_inv.dot(U_inv.T),
+        M_inv_JT=blas.dtrsm(1.0, L, A, 0, 1, 1),  # lower, trans_a
     )
 
 
