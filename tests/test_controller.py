@@ -283,6 +283,8 @@ def test_the_loops_fast_paths_equal_the_checked_ones(wam):
         np.testing.assert_array_equal(getattr(fast, name), getattr(checked, name))
     with pytest.raises(InputError, match="qd"):
         wam.state(q, np.full(7, np.nan))
+    with pytest.raises(InputError, match="q: "):
+        wam.state(np.r_[np.inf, q[1:]], np.zeros(7))
 
     # ImpedanceController.torques_quiet, the loop's call inside one np.errstate.
     controller = _controller(wam, ControlMode.UNIT_MASS, payload_force=(0.5, -0.3, 1.5))

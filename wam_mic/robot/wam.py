@@ -19,6 +19,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
+from types import SimpleNamespace
 from typing import NamedTuple
 
 import numpy as np
@@ -32,6 +33,25 @@ from wam_mic.errors import InputError
 EE_SITE = "ee_site"
 SHOULDER_SITE = "shoulder_site"
 HOME_KEY = "home"
+_pin = SimpleNamespace(
+    **{
+        name: getattr(pin, name)
+        for name in (
+            "forwardKinematics",
+            "computeJointJacobians",
+            "updateFramePlacement",
+            "getFrameJacobian",
+            "crba",
+            "rnea",
+            "getFrameClassicalAcceleration",
+            "computeGeneralizedGravity",
+        )
+    }
+)
+"""The Pinocchio functions of :meth:`WamModel.state`, looked up once: an attribute of the
+extension module costs more than one of a namespace (2 us of its 11 us, with the loop over
+the read-only flags)."""
+_LOCAL_WORLD_ALIGNED = pin.LOCAL_WORLD_ALIGNED
 _SINGULAR_RTOL = 1e-12  # squared Cholesky pivot of J M^-1 J^T, relative to its largest diagonal
 # entry, below which the undamped Lambda is refused: J has lost rank to working precision
 
@@ -265,27 +285,31 @@ class WamModel:
             and math.isfinite(q.dot(q) + qd.dot(qd))
         ):
             q, qd = self._joint_vector(q, "q"), self._joint_vector(qd, "qd")
-        model, data, ee = self._model, self._data, self._ee
-        pin.forwardKinematics(model, data, q, qd, self._zero)
-        pin.computeJointJacobians(model, data)
-        placement = pin.updateFramePlacement(model, data, ee)
-        J = pin.getFrameJacobian(model, data, ee, pin.LOCAL_WORLD_ALIGNED)
-        M = pin.crba(model, data, q)
-        h = pin.rnea(model, data, q, qd, self._zero)
+        model, data, ee, zero = self._model, self._data, self._ee, self._zero
+        _pin.forwardKinematics(model, data, q, qd, zero)
+        _pin.computeJointJacobians(model, data)
+        placement = _pin.updateFramePlacement(model, data, ee)
+        J = _pin.getFrameJacobian(model, data, ee, _LOCAL_WORLD_ALIGNED)
+        M = _pin.crba(model, data, q)
+        h = _pin.rnea(model, data, q, qd, zero)
         # From forwardKinematics' accelerations at qdd = 0 (rnea leaves data.a as it is).
-        Jdot_qd = pin.getFrameClassicalAcceleration(model, data, ee, pin.LOCAL_WORLD_ALIGNED)
-        g = pin.computeGeneralizedGravity(model, data, q)
-        return RobotState(
-            x=_read_only(placement.translation - self.shoulder_offset),
-            xd=_read_only(J[:3].dot(qd)),
-            # rotation and vector view the temporary placement and motion: copied.
-            R=_read_only(placement.rotation.copy()),
-            J=_read_only(J),
-            M=_read_only(M),
-            g=_read_only(g),
-            h=_read_only(h),
-            Jdot_qd=_read_only(Jdot_qd.vector.copy()),
+        Jdot_qd = _pin.getFrameClassicalAcceleration(model, data, ee, _LOCAL_WORLD_ALIGNED)
+        g = _pin.computeGeneralizedGravity(model, data, q)
+        # By position (x, xd, R, J, M, g, h, Jdot_qd): keywords cost a NamedTuple 0.3 us.
+        # R and Jdot_qd view the temporary placement and motion: copied.
+        state = RobotState(
+            placement.translation - self.shoulder_offset,
+            J[:3].dot(qd),
+            placement.rotation.copy(),
+            J,
+            M,
+            g,
+            h,
+            Jdot_qd.vector.copy(),
         )
+        for array in state:
+            array.setflags(write=False)
+        return state
 
     def ee_position(self, q) -> np.ndarray:
         """Flange position in the shoulder frame, shape (3,), [m]."""

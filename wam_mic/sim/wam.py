@@ -207,18 +207,22 @@ def simulate_wam(
     shaping = shaper if meter is None else None
     # The controller's overflow guard held once around all ticks (see torques_quiet): a
     # policy's or the controller's overflow on absurd numbers is caught, not warned.
+    # The per-tick methods bound once: no attribute lookups in the loop.
+    joint_positions, joint_velocities = scene.joint_positions, scene.joint_velocities
+    set_hand, set_torques, arm_state = scene.set_hand, scene.set_torques, robot.state
+    torques, step = controller.torques_quiet, mujoco.mj_step
     with np.errstate(over="ignore", invalid="ignore"):
         for n in range(n_ticks):
-            q = scene.joint_positions(data)
-            qd = scene.joint_velocities(data)
+            q = joint_positions(data)
+            qd = joint_velocities(data)
             p_hand = hand_positions[n]
-            scene.set_hand(data, p_hand, pose_human=False)  # the body is visual: posed on replay
+            set_hand(data, p_hand, pose_human=False)  # the body is visual: posed on replay
             command = policy(inputs[n]) if n else first
-            state = robot.state(q, qd)
+            state = arm_state(q, qd)
             if shaping is not None:
                 command = shaping(command, state.x, state.xd)
-            out = controller.torques_quiet(q, qd, state, command)
-            scene.set_torques(data, out.tau)
+            out = torques(q, qd, state, command)
+            set_torques(data, out.tau)
             if set_force[n]:
                 scene.apply_ee_force(data, f_ext[n])
             log_q[n], log_qd[n], log_tau[n] = q, qd, out.tau
@@ -228,7 +232,7 @@ def simulate_wam(
             log_x_des[n], log_xd_des[n] = command.x_des, command.xd_des
             log_K_P[n], log_K_V[n] = command.K_P, command.K_V
             log_variance[n], log_energy[n] = command.variance, command.energy
-            mujoco.mj_step(model, data)
+            step(model, data)
             if monitor is not None and n % sample_every == 0:
                 monitor.sample(time[n], scene, data, state, command, p_hand)
             if progress is not None and n % report_every == 0:
