@@ -261,7 +261,7 @@ class ImpedanceController:
         tau = J.T.dot(wrench - Lambda.dot(M_inv_JT.T.dot(tau_0))) + bias + tau_0
         # One test for the common tick: within the limits, hence finite (NaN compares False).
         if (np.abs(tau) <= self.tau_max).all():
-            return ControlOutput(tau=tau, u=u, wrench=wrench, saturated=False, fallback=False)
+            return ControlOutput(tau, u, wrench, False, False)  # by position: 0.3 us less
         if not np.isfinite(tau).all():
             return self._fallback(state)
         clipped = np.minimum(np.maximum(tau, self._tau_min), self.tau_max)
