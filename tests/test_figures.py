@@ -185,3 +185,14 @@ def test_written_pngs_are_not_blank(perturbed, tmp_path):
         packed = (rgb[..., 0] << 16 | rgb[..., 1] << 8 | rgb[..., 2]).ravel()
         assert len(np.unique(packed)) > 200, f"{path.name}: too few colours"
         assert np.mean(packed != 0xFFFFFF) > 0.04, f"{path.name}: mostly white"
+
+
+def test_a_long_run_is_drawn_every_kth_tick(perturbed, monkeypatch):
+    """Past figures.MAX_POINTS ticks a line is drawn every k-th tick (bounded memory)."""
+    monkeypatch.setattr(figures, "MAX_POINTS", 1000)
+    log = perturbed.log
+    step = -(-len(log) // 1000)
+    figure = figures.make_figure(perturbed, "fig5")
+    error = (log.x - log.command.x_des)[::step]
+    np.testing.assert_array_equal(figure.axes[0].get_lines()[0].get_ydata(), error[:, 0])
+    assert len(figure.axes[0].get_lines()[0].get_ydata()) <= 1000

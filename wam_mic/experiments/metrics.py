@@ -147,7 +147,8 @@ def limits(log: TickLog, q_min: np.ndarray, q_max: np.ndarray) -> dict:
     """
     if log.q is None or log.saturated is None:
         raise ValueError("limits: a unit-mass log has no joints")
-    margin = np.minimum(log.q - q_min, q_max - log.q).min(axis=0)
+    # min_t (q - q_min) = min_t q - q_min exactly (rounding is monotonic): no (N, 7) temporary.
+    margin = np.minimum(log.q.min(axis=0) - q_min, q_max - log.q.max(axis=0))
     return {
         "min_joint_margin_rad": [float(v) for v in margin],
         "saturated_fraction": float(np.mean(log.saturated)),

@@ -25,6 +25,7 @@ Figures are built on :class:`matplotlib.figure.Figure` with the Agg canvas, neve
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -36,7 +37,9 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse
 
 from wam_mic.errors import InputError
+from wam_mic.policy.command import ImpedanceCommand
 from wam_mic.review.entities import AXIS_COLORS
+from wam_mic.sim.log import TickLog
 
 if TYPE_CHECKING:
     from wam_mic.experiments.run import RunResult
@@ -60,6 +63,29 @@ def _figure(width: float, height: float) -> Figure:
     return figure
 
 
+MAX_POINTS = 20_000
+"""Most samples a figure draws per line: a longer run is drawn every k-th tick (a 10-minute run
+at 1 kHz every 30th, 30 ms apart), which a figure cannot tell apart and which keeps its memory
+bounded (every tick of 600k cost about 300 MB)."""
+
+
+def _thinned(log: TickLog) -> TickLog:
+    """``log`` itself, or every k-th tick of it (views, no copy) when it is longer than
+    :data:`MAX_POINTS`."""
+    step = -(-len(log) // MAX_POINTS)
+    if step == 1:
+        return log
+    arrays = {}
+    for f in dataclasses.fields(log):
+        value = getattr(log, f.name)
+        if isinstance(value, np.ndarray) and value.shape[:1] == (len(log),):
+            value = value[::step]
+        elif isinstance(value, ImpedanceCommand):
+            value = value[::step]
+        arrays[f.name] = value
+    return TickLog(**arrays)
+
+
 def _time(log) -> np.ndarray:
     return log.time - log.time[0]
 
@@ -68,7 +94,7 @@ def figure_3(result: RunResult) -> Figure:
     """Fig. 3: (a) the hand (purple), the demonstrated EE (black) and the reproduced EE
     (green) in 3-D, starts 'x' and ends 'o'; (b) EE velocities per axis, demonstrated (solid)
     against reproduced (dotted)."""
-    log, demo = result.log, result.reference
+    log, demo = _thinned(result.log), result.reference
     figure = _figure(12.0, 6.0)
     grid = figure.add_gridspec(3, 2, width_ratios=[1.15, 1.0])
     ax3d = figure.add_subplot(grid[:, 0], projection="3d")
@@ -109,7 +135,7 @@ def figure_3(result: RunResult) -> Figure:
 
 def figure_4(result: RunResult) -> Figure:
     """Fig. 4: energy (left), stiffness (centre), damping (right); one row per axis."""
-    log = result.log
+    log = _thinned(result.log)
     t = _time(log)
     columns = (
         ("energy $E$ [m²/s²]", log.command.energy, "Energy"),
@@ -146,13 +172,13 @@ def figure_5(result: RunResult) -> Figure:
     ``xd - xd_des`` per axis, with the perturbations shaded; a dashed line marks each pulse's
     recovery (back within 1 cm of the unperturbed run for good; ``summary.json``'s
     ``recovery_s``), and the unperturbed run's errors are drawn thin beside."""
-    log = result.log
+    log = _thinned(result.log)
     recoveries = [
         p["start_s"] + p["duration_s"] + p["recovery_s"] - log.time[0]
         for p in result.summary["perturbations"]
         if p.get("recovery_s") is not None
     ]
-    unperturbed = result.unperturbed
+    unperturbed = None if result.unperturbed is None else _thinned(result.unperturbed)
     t = _time(log)
     errors = (
         ("position error [m]", log.x - log.command.x_des, "Position error $x - \\hat{x}$"),
