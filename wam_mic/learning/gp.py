@@ -29,7 +29,7 @@ Two ways to condition the GP on T training samples (``GaussianProcess(method=...
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, cast
 
 import numpy as np
 import scipy.linalg
@@ -262,6 +262,7 @@ class GaussianProcess:
         self._require_fitted()
         if self._low_rank is not None:
             return self._low_rank.log_marginal_likelihood
+        assert self._L is not None and self._alpha is not None  # an exact fit sets both
         return self._lml_from_factor(self._L, self._residual, self._alpha)
 
     # -- prediction ---------------------------------------------------------------------------
@@ -271,6 +272,7 @@ class GaussianProcess:
         """The training inputs the prediction uses, shape (m, D_in): all T for ``"exact"``,
         the pivots of the Nyström factor for ``"low_rank"``."""
         self._require_fitted()
+        assert self._X is not None
         return (self._X if self._low_rank is None else self._low_rank.Z).copy()
 
     @property
@@ -296,6 +298,7 @@ class GaussianProcess:
             ``1e-12 * signal_variance`` against round-off so that its inverse stays finite.
         """
         self._require_fitted()
+        assert self._X is not None
         X = finite_array(X, "query", ndim=(1, 2))
         single = X.ndim == 1
         if X.shape[-1] != self._X.shape[1]:
@@ -303,18 +306,21 @@ class GaussianProcess:
                 f"query: expected input dimension {self._X.shape[1]}, got {X.shape[-1]}"
             )
         if single and self._low_rank is not None:
-            mean, variance = self.predict_one(X)
+            mean_one, variance_one = self.predict_one(X)
             if self._single_output:
-                return mean[0], np.float64(variance)
-            return mean, np.full(mean.shape[0], variance)
+                # One output, one query: numpy scalars, as the batch path's [0] gives them.
+                return mean_one[0], cast(np.ndarray, np.float64(variance_one))
+            return mean_one, np.full(mean_one.shape[0], variance_one)
         X = np.atleast_2d(X)
         if self._low_rank is not None:
-            mean, variance = self._low_rank.predict(X, self.length_scale, self.signal_variance)
-            mean = self._prior_mean + mean
-            variance = np.maximum(variance, 1e-12 * self.signal_variance)
+            residual_mean, latent = self._low_rank.predict(
+                X, self.length_scale, self.signal_variance
+            )
+            mean = self._prior_mean + residual_mean
+            floored = np.maximum(latent, 1e-12 * self.signal_variance)
         else:
-            mean, variance = self._exact_batch(X)
-        variance = np.broadcast_to(variance[:, None], mean.shape).copy()
+            mean, floored = self._exact_batch(X)
+        variance = np.broadcast_to(floored[:, None], mean.shape).copy()
         if self._single_output:
             mean, variance = mean[:, 0], variance[:, 0]
         if single:

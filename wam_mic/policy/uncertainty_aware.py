@@ -107,9 +107,11 @@ class UncertaintyAwarePolicy:
                 )
         p = self.parameters
         if p.mean == "centroid":
-            mean: np.ndarray | str = np.concatenate([positions.mean(axis=0), np.zeros(3)])
+            mean: np.ndarray | Literal["zero", "constant"] = np.concatenate(
+                [positions.mean(axis=0), np.zeros(3)]
+            )
         else:
-            mean = p.mean
+            mean = "zero" if p.mean == "zero" else "constant"
         gp = GaussianProcess(
             p.length_scale, p.signal_variance, p.noise_variance, mean=mean, method=p.gp_method
         )
@@ -149,12 +151,11 @@ class UncertaintyAwarePolicy:
         k_P, k_V = lqr_gains_diagonal(
             q[..., :3], q[..., 3:], self.parameters.lambda_R / energy, validate=False
         )
-        diag = np.diag if k_P.ndim == 1 else _diag
         return ImpedanceCommand(
             x_des=x_des,
             xd_des=xd_des,
-            K_P=diag(k_P),
-            K_V=diag(k_V),
+            K_P=np.diag(k_P) if k_P.ndim == 1 else _diag(k_P),
+            K_V=np.diag(k_V) if k_V.ndim == 1 else _diag(k_V),
             variance=variance,
             energy=energy,
         )

@@ -98,7 +98,7 @@ def read_mjcf_limits(xml_path: str | Path) -> MjcfLimits:
         armature[i] = float(joints[name].get("armature", "0"))
     base = next((b for b in root.iter("body") if b.get("name") == "base"), None)
     site = None if base is None else base.find(f"site[@name='{SHOULDER_SITE}']")
-    if site is None:
+    if base is None or site is None:
         raise InputError(f"{xml_path}: no site {SHOULDER_SITE!r} in body 'base'")
     if base.get("pos") or base.get("quat"):
         raise InputError(f"{xml_path}: body 'base' must sit at the model origin")

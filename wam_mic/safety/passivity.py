@@ -156,6 +156,7 @@ class GainShaper:
         self._K_P, self._K_V = np.array(K_P[-1]), None
 
     def _with(self, command: ImpedanceCommand) -> ImpedanceCommand:
+        assert self._K_P is not None and self._K_V is not None  # set by the first tick
         return ImpedanceCommand(
             x_des=command.x_des,
             xd_des=command.xd_des,
