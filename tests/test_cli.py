@@ -58,20 +58,26 @@ def test_list_names_the_bundled_scenarios(capsys):
         ("[demonstrations]\nfiles = ['missing.npz']\n", "missing.npz: no such demonstration"),
     ],
 )
-def test_bad_input_exits_2_with_one_line_and_no_traceback(tmp_path, content, message):
+def test_bad_input_exits_2_with_one_line_and_nothing_written(tmp_path, capsys, content, message):
     target = "no_such_scenario"
     if content is not None:
         target = str(tmp_path / "bad.toml")
         (tmp_path / "bad.toml").write_text(content)
     out = tmp_path / "out"
+    assert main(["run", target, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
+    assert not out.exists() and not list(tmp_path.glob(".out.partial*"))  # nothing written
+
+
+def test_the_console_script_prints_no_traceback_on_bad_input(tmp_path):
+    """The real process: exit code 2 and one line, no traceback."""
     process = subprocess.run(
-        [sys.executable, "-m", "wam_mic.cli", "run", target, "--out", str(out)],
+        [sys.executable, "-m", "wam_mic.cli", "run", str(tmp_path / "none.toml")],
         capture_output=True,
         text=True,
         check=False,
     )
     assert process.returncode == 2
-    assert message in process.stderr
-    assert "Traceback" not in process.stderr
+    assert "no such scenario file" in process.stderr and "Traceback" not in process.stderr
     assert len(process.stderr.strip().splitlines()) == 1
-    assert not out.exists()  # nothing half-written

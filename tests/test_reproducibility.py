@@ -64,8 +64,12 @@ def _strings(value):
 
 
 def test_outputs_hold_no_absolute_path_and_scenario_toml_reproduces_the_run(tmp_path, repo_root):
+    # The bundled unit-mass transport, 1 s of it, from a file elsewhere naming bundled data.
+    text = (repo_root / "scenarios" / "transport_unit_mass.toml").read_text()
+    short = tmp_path / "transport_unit_mass.toml"
+    short.write_text("duration = 1.0\n" + text.replace('"data/', '"bundled:data/'))
     out = tmp_path / "runs" / "first"
-    assert main(["run", "transport_unit_mass", "--out", str(out)]) == 0
+    assert main(["run", str(short), "--out", str(out)]) == 0
     summary = json.loads((out / "summary.json").read_text())
     for text in _strings(summary):
         assert not os.path.isabs(text) and str(tmp_path) not in text and "/work" not in text
