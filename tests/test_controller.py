@@ -241,7 +241,7 @@ def test_a_non_finite_state_gives_finite_torques_within_the_limits(wam, field, b
 def test_the_wam_loop_queries_once_per_tick_and_logs_what_it_applied(wam):
     """simulate_wam: the policy reads ``tracked`` once per tick in order, the shaper's gains
     reach the log, the log's hand is the true hand."""
-    from wam_mic.sim.wam import simulate_wam
+    from wam_mic.sim.loop import simulate_wam
 
     hand = HandPlayback.held(wam.ee_position(wam.q_home) + np.array([0.4, 0.0, 0.0]), 0.02)
     n_ticks = 21  # 0.02 s at the scene's 1 kHz

@@ -67,6 +67,7 @@ def test_every_fault_runs_to_the_end_finite_within_limits_and_says_so(fault_runs
     # The hard stops hold (assets/barrett_wam/README.md): no joint 0.02 rad past its range.
     assert min(summary["limits"]["min_joint_margin_rad"]) >= -0.02
     assert not summary.get("mujoco_warnings")
+    assert summary["controller_fallback_ticks"] == 0  # the guard keeps its input valid
     lost = fault == "dropout"
     assert summary["tracker"]["lost_ticks"] == (300 if lost else 0)
     expected = "degraded" if lost else "ok"

@@ -212,9 +212,9 @@ def physics_per_tick(scenario) -> float:
     from wam_mic.control.impedance import ControllerConfig, ControlMode
     from wam_mic.demos.format import load_demonstration
     from wam_mic.experiments.run import far_field_command, gp_policy, played_back, scene_config
+    from wam_mic.sim.loop import WamRunConfig, simulate_wam
     from wam_mic.sim.playback import HandPlayback
     from wam_mic.sim.scene import build_scene
-    from wam_mic.sim.wam import WamRunConfig, simulate_wam
 
     demos = tuple(load_demonstration(p) for p in scenario.demonstration_paths())
     reference = played_back(demos[scenario.demonstrations.playback])

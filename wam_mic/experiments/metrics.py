@@ -188,8 +188,8 @@ JOINT_OVERRUN = 0.02
 
 def status(summary: dict) -> tuple[str, list[str]]:
     """``"ok"`` or ``"degraded"``, and why: a joint past its range by more than
-    :data:`JOINT_OVERRUN`, ticks without a valid tracker sample, MuJoCo warnings (a reset or
-    an unstable simulation), a non-finite state."""
+    :data:`JOINT_OVERRUN`, ticks without a valid tracker sample, ticks in which the controller
+    fell back to gravity compensation, MuJoCo warnings (a reset or an unstable simulation)."""
     reasons = []
     margins = (summary.get("limits") or {}).get("min_joint_margin_rad") or []
     for j, margin in enumerate(margins):
@@ -198,6 +198,9 @@ def status(summary: dict) -> tuple[str, list[str]]:
     lost = (summary.get("tracker") or {}).get("lost_ticks", 0)
     if lost:
         reasons.append(f"tracker lost for {lost} ticks (held compliant)")
+    fallback = summary.get("controller_fallback_ticks", 0)
+    if fallback:
+        reasons.append(f"controller fell back to gravity compensation for {fallback} ticks")
     for name, count in (summary.get("mujoco_warnings") or {}).items():
         reasons.append(f"MuJoCo warning {name} x{count}")
     return ("ok" if not reasons else "degraded"), reasons

@@ -32,8 +32,8 @@ from wam_mic.sim.playback import HandPlayback
 from wam_mic.sim.pointmass import simulate_pointmass
 
 if TYPE_CHECKING:
+    from wam_mic.sim.loop import Monitor
     from wam_mic.sim.scene import Scene
-    from wam_mic.sim.wam import Monitor
 
 Progress = Callable[[float], None]
 """Called with the fraction of the run done, in [0, 1]."""
@@ -238,7 +238,7 @@ def run(
     max_ticks: int | None = MAX_TICKS,
 ) -> RunResult:
     """Run ``scenario``; ``seed`` overrides the scenario's; ``monitor`` watches a WAM run as it
-    goes (see :func:`wam_mic.sim.wam.simulate_wam`; a unit-mass run takes none).
+    goes (see :func:`wam_mic.sim.loop.simulate_wam`; a unit-mass run takes none).
 
     ``planned(duration, ticks)`` is called once the run's length is known, before it is
     simulated. ``max_ticks`` bounds the run's ticks (``None``: no bound).
@@ -296,7 +296,7 @@ def run(
             )
             return log, guarded, shaper
         from wam_mic.control.impedance import ControllerConfig, ControlMode
-        from wam_mic.sim.wam import WamRunConfig, simulate_wam
+        from wam_mic.sim.loop import WamRunConfig, simulate_wam
 
         log = simulate_wam(
             sampled,
@@ -336,6 +336,7 @@ def run(
     }
     if scene is not None:
         summary["mujoco_warnings"] = dict(log.mujoco_warnings or {})
+        summary["controller_fallback_ticks"] = int(np.sum(log.fallback))
         q_range = scene.model.jnt_range[: log.q.shape[1]]
         summary["limits"] = metrics.limits(log, q_range[:, 0], q_range[:, 1])
     else:

@@ -1,6 +1,6 @@
 """A WAM run streamed to a Rerun viewer while it simulates (``wam-mic run ... --spawn``).
 
-:class:`LiveStream` is the physics loop's monitor (:func:`wam_mic.sim.wam.simulate_wam`):
+:class:`LiveStream` is the physics loop's monitor (:func:`wam_mic.sim.loop.simulate_wam`):
 at ``rate`` samples per simulated second it sends the bodies' poses straight from MuJoCo's
 ``data``, the actual and desired EE, the stiffness ellipsoid, and the gain and error plots,
 under the entity paths of the full recording (:mod:`wam_mic.review.recording`), so the same
@@ -49,7 +49,7 @@ if TYPE_CHECKING:
 
 class LiveStream:
     """Sends a running WAM simulation to a viewer listening at ``url``: a
-    :class:`wam_mic.sim.wam.Monitor`.
+    :class:`wam_mic.sim.loop.Monitor`.
 
     Args:
         url: the viewer's gRPC address (``Viewer.grpc_url``).

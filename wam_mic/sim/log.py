@@ -44,6 +44,9 @@ class TickLog:
     """WAM only: the bag's free-joint pose, position (task frame) then quaternion (w, x, y,
     z), shape (N, 7), [m, -]."""
 
+    fallback: np.ndarray | None = None
+    """WAM only: whether the controller fell back to gravity compensation (a non-finite or
+    unusable command or state), shape (N,)."""
     mujoco_warnings: dict[str, int] | None = None
     """WAM only: MuJoCo's warnings raised during the run, name -> count (e.g.
     ``mjWARN_BADQACC``: an unstable step, after which MuJoCo reset the state); empty when

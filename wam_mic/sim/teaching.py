@@ -22,8 +22,8 @@ from wam_mic.demos.format import Demonstration
 from wam_mic.demos.synthetic import BagCarryingScript, scripted_motion
 from wam_mic.policy.command import ImpedanceCommand
 from wam_mic.robot.wam import WamModel
+from wam_mic.sim.loop import arm_controller, start_at
 from wam_mic.sim.scene import Scene, SceneConfig, build_scene
-from wam_mic.sim.wam import arm_controller, start_at
 
 
 @dataclass(frozen=True)

@@ -182,6 +182,7 @@ def simulate_wam(
     log_x, log_xd, log_u = (np.empty((n_ticks, 3)) for _ in range(3))
     log_bag = np.empty((n_ticks, 7))
     log_saturated = np.zeros(n_ticks, dtype=bool)
+    log_fallback = np.zeros(n_ticks, dtype=bool)
     commands = ImpedanceCommand(
         **{
             name: np.empty((n_ticks, *np.shape(getattr(first, name))))
@@ -229,6 +230,7 @@ def simulate_wam(
             log_x[n], log_xd[n], log_u[n] = state.x, state.xd, out.u
             log_bag[n] = data.qpos[bag]
             log_saturated[n] = out.saturated
+            log_fallback[n] = out.fallback
             log_x_des[n], log_xd_des[n] = command.x_des, command.xd_des
             log_K_P[n], log_K_V[n] = command.K_P, command.K_V
             log_variance[n], log_energy[n] = command.variance, command.energy
@@ -255,6 +257,7 @@ def simulate_wam(
         tau=log_tau,
         tau_max=robot.tau_max.copy(),
         saturated=log_saturated,
+        fallback=log_fallback,
         bag_pose=log_bag,
         mujoco_warnings=scene.warnings(data),
     )
