@@ -61,7 +61,12 @@ class MjcfLimits:
     """The numbers wam_mic reads from the MJCF text itself rather than from Pinocchio.
 
     Pinocchio's MJCF parser ignores actuators and drops sites of bodies without a joint, so
-    these are parsed here from the same file.
+    these are parsed here from the same file. Why not from MuJoCo's compiled ``MjModel``,
+    which holds them (``actuator_ctrlrange``, ``dof_armature``, ``site_pos``): the robot layer
+    imports no MuJoCo (the architecture's boundary: Pinocchio here, MuJoCo in ``sim``), and a
+    WAM model is built without a scene (inverse kinematics, the tests). The damping Pinocchio
+    reads itself; the test suite checks every number read here against the compiled
+    ``MjModel`` (``tests/test_robot.py``, ``tests/test_assets.py``).
     """
 
     tau_max: np.ndarray
