@@ -45,7 +45,13 @@ FAULTS = {
 
 @pytest.fixture(scope="module")
 def fault_runs():
-    base = dataclasses.replace(load_scenario("transport"), duration=DURATION)
+    transport = load_scenario("transport")
+    # Nothing here reads the GMM baseline's probes: skip fitting it in every run.
+    base = dataclasses.replace(
+        transport,
+        duration=DURATION,
+        uncertainty=dataclasses.replace(transport.uncertainty, compare_baseline=False),
+    )
     cache = {}
 
     def get(name: str):
