@@ -404,6 +404,20 @@ def scenario_from_dict(
     return scenario
 
 
+def read_toml(path: Path) -> dict[str, Any]:
+    """The parsed TOML file ``path`` (a scenario's or a sweep's).
+
+    Raises:
+        InputError: it cannot be read or is not TOML; the message names the file.
+    """
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: not valid TOML ({exc})") from None
+    except OSError as exc:
+        raise InputError(f"{path}: not readable ({exc.strerror})") from None
+
+
 def find_scenario(name: str) -> Path | None:
     """The file of the scenario called ``name`` in :func:`wam_mic.assets.scenario_dirs`
     (``$WAM_MIC_SCENARIOS``'s folders first, then the bundled one), or ``None``."""
@@ -434,12 +448,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         path = found
     if not path.is_file():
         raise InputError(f"{path}: no such scenario file")
-    try:
-        table = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: not valid TOML ({exc})") from None
-    except OSError as exc:
-        raise InputError(f"{path}: not readable ({exc.strerror})") from None
+    table = read_toml(path)
     return scenario_from_dict(
         table, name=path.stem, base_dir=path.resolve().parent, source=str(path)
     )

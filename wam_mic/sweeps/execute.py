@@ -278,7 +278,9 @@ def record(variant: Variant, outcome: Outcome, run_dir: Path) -> None:
         "elapsed_s": outcome.elapsed_s,
     }
     _write_text(run_dir / "variant.json", json.dumps(facts, indent=2) + "\n")
-    _write_text(run_dir / "summary.json", json.dumps(summary, indent=2, default=_jsonable) + "\n")
+    from wam_mic.experiments.run import summary_json
+
+    _write_text(run_dir / "summary.json", summary_json(summary))
 
 
 def _as_in_driver(summary: dict[str, Any], variant: Variant) -> dict[str, Any]:
@@ -338,18 +340,6 @@ def _write_bytes(path: Path, data: bytes) -> None:
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
-
-
-def _jsonable(value):
-    import numpy as np
-
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, Path):
-        return str(value)
-    raise TypeError(f"not JSON-serialisable: {type(value).__name__}")
 
 
 def _failed(task: Task, exc: BaseException) -> Outcome:

@@ -42,7 +42,6 @@ import itertools
 import json
 import math
 import os
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -52,12 +51,7 @@ import numpy as np
 
 from wam_mic.assets import bundled_dir, scenario_dirs
 from wam_mic.errors import InputError
-from wam_mic.experiments.scenario import Scenario, find_scenario, scenario_from_dict
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
+from wam_mic.experiments.scenario import Scenario, find_scenario, read_toml, scenario_from_dict
 
 SWEEPS_FOLDER = "sweeps"
 """Sub-folder of a scenario folder (the bundled one, ``$WAM_MIC_SCENARIOS``'s) holding sweeps."""
@@ -234,13 +228,7 @@ def load_sweep(name_or_path: str | os.PathLike) -> Sweep:
         path = found
     if not path.is_file():
         raise InputError(f"{path}: no such sweep file")
-    try:
-        table = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: not valid TOML ({exc})") from None
-    except OSError as exc:
-        raise InputError(f"{path}: not readable ({exc.strerror})") from None
-    return sweep_from_dict(table, path)
+    return sweep_from_dict(read_toml(path), path)
 
 
 def sweep_from_dict(table: dict[str, Any], path: Path) -> Sweep:
@@ -395,12 +383,7 @@ def read_base(sweep: Sweep) -> dict[str, Any]:
     Raises:
         InputError: unreadable, not TOML, or not a valid scenario.
     """
-    try:
-        table = tomllib.loads(sweep.base.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"{sweep.base}: not valid TOML ({exc})") from None
-    except OSError as exc:
-        raise InputError(f"{sweep.base}: not readable ({exc.strerror})") from None
+    table = read_toml(sweep.base)
     scenario_from_dict(
         copy.deepcopy(table),
         name=sweep.base.stem,
