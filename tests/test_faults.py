@@ -10,22 +10,18 @@ import numpy as np
 import pytest
 
 from wam_mic.experiments import load_scenario, run
-from wam_mic.experiments.scenario import (
-    OutlierConfig,
-    PerturbationConfig,
-    SensorConfig,
-    WindowConfig,
-)
+from wam_mic.experiments.scenario import PerturbationConfig, SensorConfig
 from wam_mic.safety import SafetyConfig
+from wam_mic.sensing import Outlier, Window
 
 DURATION = 2.0  # [s] of the transport: the lift's fastest part, where the stiffness peaks
 DIAGONAL = tuple(np.array([-1.0, -1.0, -1.0]) / np.sqrt(3.0))
 
 FAULTS = {
     "clean": {},
-    "dropout": {"sensor": SensorConfig(dropouts=(WindowConfig(1.0, 0.3),))},
-    "freeze": {"sensor": SensorConfig(freezes=(WindowConfig(0.8, 0.5),))},
-    "outlier": {"sensor": SensorConfig(outliers=(OutlierConfig(1.2, (0.5, 0.0, 0.0)),))},
+    "dropout": {"sensor": SensorConfig(dropouts=(Window(1.0, 0.3),))},
+    "freeze": {"sensor": SensorConfig(freezes=(Window(0.8, 0.5),))},
+    "outlier": {"sensor": SensorConfig(outliers=(Outlier(1.2, (0.5, 0.0, 0.0)),))},
     "noise_5mm": {"sensor": SensorConfig(noise_std=5e-3)},
     "noise_5mm_filtered": {
         "sensor": SensorConfig(noise_std=5e-3),

@@ -26,7 +26,7 @@ from wam_mic.policy.multirate import SampledPolicy
 from wam_mic.policy.tracking_loss import TrackingLossGuard
 from wam_mic.policy.uncertainty_aware import UncertaintyAwarePolicy
 from wam_mic.safety.passivity import GainShaper
-from wam_mic.sensing import Outlier, Tracker, Window
+from wam_mic.sensing import Tracker
 from wam_mic.sim.log import TickLog
 from wam_mic.sim.playback import HandPlayback
 from wam_mic.sim.pointmass import simulate_pointmass
@@ -137,9 +137,9 @@ def tracker(scenario: Scenario) -> Tracker:
     return Tracker(
         noise_std=sensor.noise_std,
         latency=sensor.latency,
-        dropouts=tuple(Window(w.start, w.duration) for w in sensor.dropouts),
-        freezes=tuple(Window(w.start, w.duration) for w in sensor.freezes),
-        outliers=tuple(Outlier(o.time, o.offset) for o in sensor.outliers),
+        dropouts=sensor.dropouts,
+        freezes=sensor.freezes,
+        outliers=sensor.outliers,
     )
 
 
@@ -283,35 +283,21 @@ def run(
         )
         sampled = SampledPolicy(guarded, every=every, dt=dt)
         shaper = GainShaper(scenario.safety, dt, len(ticks))
+        common = dict(
+            duration=duration,
+            perturbations=pulses,
+            tracked=tracked,
+            progress=progress,
+            shaper=shaper,
+        )
         if scene is None:
-            log = simulate_pointmass(
-                sampled,
-                hand,
-                dt=dt,
-                duration=duration,
-                perturbations=pulses,
-                tracked=tracked,
-                progress=progress,
-                shaper=shaper,
-            )
-            return log, guarded, shaper
+            return simulate_pointmass(sampled, hand, dt=dt, **common), guarded, shaper
         from wam_mic.control.impedance import ControllerConfig, ControlMode
         from wam_mic.sim.loop import WamRunConfig, simulate_wam
 
-        log = simulate_wam(
-            sampled,
-            hand,
-            scene=scene,
-            config=WamRunConfig(
-                controller=ControllerConfig(mode=ControlMode(scenario.plant.compensation))
-            ),
-            duration=duration,
-            perturbations=pulses,
-            progress=progress,
-            monitor=monitor,
-            tracked=tracked,
-            shaper=shaper,
-        )
+        mode = ControlMode(scenario.plant.compensation)
+        config = WamRunConfig(controller=ControllerConfig(mode=mode))
+        log = simulate_wam(sampled, hand, scene=scene, config=config, monitor=monitor, **common)
         return log, guarded, shaper
 
     started = _time.perf_counter()

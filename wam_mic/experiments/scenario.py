@@ -26,6 +26,7 @@ from wam_mic.errors import InputError
 from wam_mic.policy.gmr_mic import GMRParameters
 from wam_mic.policy.uncertainty_aware import UncertaintyAwareParameters
 from wam_mic.safety.passivity import SafetyConfig
+from wam_mic.sensing.tracker import Outlier, Window
 from wam_mic.sim.playback import ForcePulse
 
 if sys.version_info >= (3, 11):
@@ -146,26 +147,6 @@ class PerturbationConfig:
 
 
 @dataclass(frozen=True)
-class WindowConfig:
-    """A time window of a tracker fault."""
-
-    start: float
-    """Onset, [s]."""
-    duration: float
-    """Length, [s]."""
-
-
-@dataclass(frozen=True)
-class OutlierConfig:
-    """A one-sample jump of the tracked hand."""
-
-    time: float
-    """When, [s] (the tick nearest it)."""
-    offset: tuple[float, float, float]
-    """Added to that sample, task frame, [m]."""
-
-
-@dataclass(frozen=True)
 class SensorConfig:
     """The hand tracker between the human and the policy (:mod:`wam_mic.sensing`): the
     policy reads the tracked hand, the simulated human's hand follows its true path."""
@@ -175,11 +156,11 @@ class SensorConfig:
     scenario's ``seed``."""
     latency: float = 0.0
     """Delay of the tracked hand behind the true one, [s]."""
-    dropouts: tuple[WindowConfig, ...] = ()
+    dropouts: tuple[Window, ...] = ()
     """Windows in which the tracker gives no sample (NaN)."""
-    freezes: tuple[WindowConfig, ...] = ()
+    freezes: tuple[Window, ...] = ()
     """Windows in which the tracker repeats its last sample."""
-    outliers: tuple[OutlierConfig, ...] = ()
+    outliers: tuple[Outlier, ...] = ()
     """One-sample jumps."""
     loss_ramp: float = 0.2
     """While the tracker gives no valid sample, the robot holds its last valid ``x_des`` and
