@@ -31,11 +31,12 @@ def test_run_writes_a_summary(tmp_path, capsys):
     assert not [p for p in (tmp_path / "out").rglob("*") if "tmp" in p.name]
 
 
-def test_no_recording_writes_summary_and_figures_only(tmp_path):
+def test_no_recording_no_figures_writes_the_summary_and_scenario_only(tmp_path, capsys):
     out = tmp_path / "out"
-    assert main(["run", "transport_unit_mass", "--out", str(out), "--no-recording"]) == 0
-    assert (out / "summary.json").is_file() and (out / "figures").is_dir()
-    assert not (out / "recording.rrd").exists()
+    args = ["run", "transport_unit_mass", "--out", str(out), "--no-recording", "--no-figures"]
+    assert main(args) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["scenario.toml", "summary.json"]
+    assert capsys.readouterr().out.splitlines()[-1].endswith(": summary.json, scenario.toml")
 
 
 def test_view_of_a_missing_recording_is_bad_input(tmp_path, capsys):

@@ -131,7 +131,7 @@ def test_an_unstable_simulation_is_never_a_normal_result(tmp_path, capsys):
         "[[perturbations]]\nstart = 0.2\nduration = 0.05\nforce = [1e9, 0.0, 0.0]\n"
     )
     out = tmp_path / "out"
-    assert main(["run", str(scenario), "--out", str(out), "--no-recording"]) == 3
+    assert main(["run", str(scenario), "--out", str(out), "--no-recording", "--no-figures"]) == 3
     assert "wam-mic: run degraded:" in capsys.readouterr().err
     import json
 

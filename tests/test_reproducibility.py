@@ -69,7 +69,7 @@ def test_outputs_hold_no_absolute_path_and_scenario_toml_reproduces_the_run(tmp_
     short = tmp_path / "transport_unit_mass.toml"
     short.write_text("duration = 1.0\n" + text.replace('"data/', '"bundled:data/'))
     out = tmp_path / "runs" / "first"
-    assert main(["run", str(short), "--out", str(out)]) == 0
+    assert main(["run", str(short), "--out", str(out), "--no-figures"]) == 0
     summary = json.loads((out / "summary.json").read_text())
     for text in _strings(summary):
         assert not os.path.isabs(text) and str(tmp_path) not in text and "/work" not in text
@@ -85,7 +85,8 @@ def test_outputs_hold_no_absolute_path_and_scenario_toml_reproduces_the_run(tmp_
     written = (out / "scenario.toml").read_text()
     assert "/" + "work" not in written and "bundled:data/transport_demo_0.npz" in written
     again = tmp_path / "runs" / "again"
-    assert main(["run", str(out / "scenario.toml"), "--out", str(again), "--no-recording"]) == 0
+    again_args = ["--out", str(again), "--no-recording", "--no-figures"]
+    assert main(["run", str(out / "scenario.toml"), *again_args]) == 0
     repeated = json.loads((again / "summary.json").read_text())
     # The same parameters and the same files (spelt bundled: in the written scenario).
     for ran in (summary, repeated):
@@ -104,11 +105,12 @@ def test_a_user_demonstration_is_recorded_relative_to_the_scenario(tmp_path):
         'duration = 1.0\n[demonstrations]\nfiles = ["data/mine.npz"]\n'
     )
     out = tmp_path / "elsewhere" / "out"
-    assert main(["run", str(folder / "mine.toml"), "--out", str(out), "--no-recording"]) == 0
+    quiet = ["--no-recording", "--no-figures"]
+    assert main(["run", str(folder / "mine.toml"), "--out", str(out), *quiet]) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["demonstrations"][0]["path"] == "data/mine.npz"
     assert 'files = [\n    "../../study/data/mine.npz",\n]' in (out / "scenario.toml").read_text()
-    assert main(["run", str(out / "scenario.toml"), "--out", str(tmp_path / "b")]) == 0
+    assert main(["run", str(out / "scenario.toml"), "--out", str(tmp_path / "b"), *quiet]) == 0
 
 
 def test_tracking_is_measured_on_the_playback_clock(tmp_path):

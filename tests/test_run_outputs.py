@@ -117,8 +117,9 @@ def test_a_rerun_replaces_the_folder_whole(tmp_path):
     assert main(["run", str(short), "--out", str(out)]) == 0
     assert (out / "recording.rrd").is_file()
     (out / "stale.txt").write_text("from before")
-    assert main(["run", str(short), "--out", str(out), "--no-recording"]) == 0
-    assert not (out / "recording.rrd").exists() and not (out / "stale.txt").exists()
+    assert (out / "figures").is_dir()
+    assert main(["run", str(short), "--out", str(out), "--no-recording", "--no-figures"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["scenario.toml", "summary.json"]
     assert json.loads((out / "summary.json").read_text())["scenario"] == "short"
     assert sorted(p.name for p in tmp_path.iterdir()) == [".out.lock", "out", "short.toml"]
 

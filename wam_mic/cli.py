@@ -54,6 +54,11 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--no-recording", action="store_true", help="skip recording.rrd (summary and figures only)"
     )
+    run.add_argument(
+        "--no-figures",
+        action="store_true",
+        help="skip figures/ (a batch of runs that only reads summary.json)",
+    )
     run.add_argument("--spawn", action="store_true", help="also send the run to a Rerun viewer")
     run.add_argument(
         "--video",
@@ -146,7 +151,7 @@ def _run(args) -> int:
         if live is not None:
             live.close()
         write_outputs(result, folder.path)
-        figures = write_figures(result, folder.path / "figures")
+        figures = [] if args.no_figures else write_figures(result, folder.path / "figures")
         video = write_video(result, folder.path / "side.mp4") if args.video else None
         if not args.no_recording:
             write_recording(result, folder.path / "recording.rrd", rate=args.rate, video=video)
