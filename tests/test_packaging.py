@@ -117,7 +117,16 @@ def test_installed_wheel_lists_and_runs_from_any_folder(installed_wheel, tmp_pat
     assert {"transport", "transport_unit_mass", "gmm_comparison"} <= {
         line.split()[0] for line in listed.stdout.splitlines()
     }
-    done = _run(venv, tmp_path, "run", "transport_unit_mass", "--no-recording", "--out", "out")
+    done = _run(
+        venv,
+        tmp_path,
+        "run",
+        "transport_unit_mass",
+        "--no-recording",
+        "--no-figures",
+        "--out",
+        "out",
+    )
     assert done.returncode == 0, done.stderr
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["tracking"]["rms_position_m"]["norm"] <= 5e-3
