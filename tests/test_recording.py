@@ -240,6 +240,54 @@ def test_wam_torque_ratio_stays_within_the_limits(wam):
     np.testing.assert_allclose(ratio * result.log.tau_max, tau, rtol=1e-12)
 
 
+@pytest.mark.parametrize("run_name", ["wam", "perturbation"])
+def test_blocks_change_the_chunks_not_the_data(run_name, wam, short_run, tmp_path, monkeypatch):
+    """The per-tick data sent in blocks of a few ticks read back, entity by entity and
+    component by component, exactly as sent in one block: the WAM's bodies, torques and
+    passivity; the perturbed run's arrows, which blocks without a push send empty."""
+    result = wam[0] if run_name == "wam" else short_run("perturbation", plant="pointmass")
+    block = 7  # divides neither run's logged ticks: the last block is short
+    monkeypatch.setattr(recording, "BLOCK_TICKS", block)
+    small = recording.write_recording(result, tmp_path / "small.rrd")
+    monkeypatch.setattr(recording, "BLOCK_TICKS", len(result.log))
+    whole = recording.write_recording(result, tmp_path / "whole.rrd")
+
+    ticks = recording.logged_ticks(result.log)
+    assert len(ticks) % block
+    temporal = {}
+    for chunk in rc.RrdReader(small).stream().to_chunks():
+        if not chunk.is_static:
+            temporal.setdefault(chunk.entity_path, []).append(chunk.num_rows)
+    assert f"/{entities.ENERGY}" in temporal
+    for entity, rows in temporal.items():
+        assert sum(rows) == len(ticks) and max(rows) <= block, entity
+
+    stores = _store(small), _store(whole)
+    columns = [
+        {(c.entity_path, c.name, c.is_static) for c in store.schema().component_columns()}
+        for store in stores
+    ]
+    assert columns[0] == columns[1]
+    names = {name for _, name, _ in columns[0]}
+    assert f"/{entities.PASSIVITY}:Scalars:scalars" in names
+    if run_name == "wam":
+        assert f"/{entities.BODIES}/wam_link7:Transform3D:quaternion" in names
+    else:
+        assert f"/{entities.PERTURBATION}:Arrows3D:vectors" in names
+    for entity, name, static in sorted(columns[0]):
+        if name == "property:RecordingInfo:start_time":
+            continue  # each file's own time of creation
+        small_table, whole_table = (
+            store.reader(index=None if static else entities.TIMELINE, contents=entity)
+            .to_arrow_table()
+            .sort_by(entities.TIMELINE)
+            .select([entities.TIMELINE, name])
+            for store in stores
+        )
+        assert small_table.num_rows == (1 if static else len(ticks)), name
+        assert small_table.equals(whole_table), name
+
+
 def test_perturbation_arrow_appears_only_while_the_force_acts(short_run, tmp_path):
     result = short_run("perturbation", plant="pointmass")
     path = recording.write_recording(result, tmp_path / "pert.rrd")

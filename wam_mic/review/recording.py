@@ -42,6 +42,11 @@ the data, where ``k`` is 0.1 N/m.)
 tick of each per-axis maximum of ``diag(K_P)`` and ``diag(K_V)`` (so the recording's peaks
 are exactly ``summary.json``'s ``gains``), and each perturbation's first and last active tick
 and the first tick after it (so the arrow appears and disappears when the force does).
+
+**Blocks.** Everything logged per tick is sent in blocks of at most :data:`BLOCK_TICKS`
+logged ticks, one ``send_columns`` per entity and block: the recording's working memory is
+one block's columns, whatever the run's length. The data are those of one call per entity
+(the same rows, times and values); only the file's chunking differs.
 """
 
 from __future__ import annotations
@@ -50,6 +55,7 @@ import math
 import numbers
 import os
 import uuid
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -138,6 +144,28 @@ def logged_ticks(log: TickLog, rate: float = DEFAULT_RATE) -> np.ndarray:
     return np.unique(np.concatenate([nearest, *[np.asarray(e, dtype=int) for e in extra]]))
 
 
+BLOCK_TICKS = 4096
+"""Most logged ticks sent in one ``send_columns`` call [ticks].
+
+What one call sends is built in memory first: for a WAM run, ~30 moving bodies x 7 floats
+per tick, ~7 MB a block, where the whole 10-minute run at 100 Hz (60,000 ticks) would take
+~100 MB at once. 4096 rows is also the size up to which Rerun's store merges small chunks
+(``RERUN_CHUNK_MAX_ROWS``'s default): a block is a chunk of the size a viewer aims for.
+"""
+
+
+def _blocks(log: TickLog, ticks: np.ndarray) -> Iterator[tuple[np.ndarray, list[rr.TimeColumn]]]:
+    """The logged ``ticks`` in blocks of at most :data:`BLOCK_TICKS`, in order.
+
+    Yields:
+        ``(block, index)``: the block's tick indices, shape (B,), and its ``sim_time``
+        column [s] from the run's first tick, the ``indexes`` of a ``send_columns`` call.
+    """
+    for start in range(0, len(ticks), BLOCK_TICKS):
+        block = ticks[start : start + BLOCK_TICKS]
+        yield block, [rr.TimeColumn(TIMELINE, duration=log.time[block] - log.time[0])]
+
+
 def run_scene(result: RunResult) -> Scene | None:
     """The run's MuJoCo :class:`~wam_mic.sim.scene.Scene` (the one it ran in), or ``None``
     for a unit-mass run (no robot)."""
@@ -162,7 +190,6 @@ def log_run(
     """
     log = result.log
     ticks = logged_ticks(log, rate)
-    index = [rr.TimeColumn(TIMELINE, duration=log.time[ticks] - log.time[0])]
     if scene is None:
         scene = run_scene(result)
     origin = np.zeros(3) if scene is None else np.asarray(scene.task_frame_origin)
@@ -171,11 +198,11 @@ def log_run(
     recording.log(WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     recording.log(TASK, rr.Transform3D(translation=origin), rr.TransformAxes3D(0.15), static=True)
     if scene is not None:
-        _log_bodies(recording, scene, log, ticks, index)
-    _log_task_space(recording, result, ticks, index)
-    _log_series(recording, log, ticks, index)
+        _log_bodies(recording, scene, log, ticks)
+    _log_task_space(recording, result, ticks)
+    _log_series(recording, log, ticks)
     if result.injected_power is not None:
-        _log_passivity(recording, result, ticks, index)
+        _log_passivity(recording, result, ticks)
     recording.log(
         SUMMARY,
         rr.TextDocument(
@@ -187,7 +214,7 @@ def log_run(
     return ticks
 
 
-def _log_bodies(recording, scene, log, ticks, index) -> None:
+def _log_bodies(recording, scene, log, ticks) -> None:
     """Static geoms per body, static poses of fixed bodies, per-tick poses of moving ones."""
     import mujoco
 
@@ -209,20 +236,24 @@ def _log_bodies(recording, scene, log, ticks, index) -> None:
                 f"{BODIES}/{geometry.body_entity(model, b)}", body_pose(data, b), static=True
             )
     moving_drawn = [b for b in drawn if moving[b]]
+    paths = [f"{BODIES}/{geometry.body_entity(model, b)}" for b in moving_drawn]
 
-    translation = np.empty((len(moving_drawn), len(ticks), 3))
-    quaternion = np.empty((len(moving_drawn), len(ticks), 4))
-    for k, n in enumerate(ticks):
-        replay(scene, data, log, n)
-        mujoco.mj_kinematics(model, data)
-        translation[:, k] = data.xpos[moving_drawn]
-        quaternion[:, k] = data.xquat[moving_drawn][:, [1, 2, 3, 0]]  # MuJoCo wxyz -> xyzw
-    for i, b in enumerate(moving_drawn):
-        recording.send_columns(
-            f"{BODIES}/{geometry.body_entity(model, b)}",
-            indexes=index,
-            columns=rr.Transform3D.columns(translation=translation[i], quaternion=quaternion[i]),
-        )
+    for block, index in _blocks(log, ticks):
+        translation = np.empty((len(moving_drawn), len(block), 3))
+        quaternion = np.empty((len(moving_drawn), len(block), 4))
+        for k, n in enumerate(block):
+            replay(scene, data, log, n)
+            mujoco.mj_kinematics(model, data)
+            translation[:, k] = data.xpos[moving_drawn]
+            quaternion[:, k] = data.xquat[moving_drawn][:, [1, 2, 3, 0]]  # MuJoCo wxyz -> xyzw
+        for i, path in enumerate(paths):
+            recording.send_columns(
+                path,
+                indexes=index,
+                columns=rr.Transform3D.columns(
+                    translation=translation[i], quaternion=quaternion[i]
+                ),
+            )
 
 
 CHUNK_BYTES = 1 << 20
@@ -278,21 +309,19 @@ def stiffness_ellipsoids(K_P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return STIFFNESS_SCALE * np.clip(stiffness, 0.0, None), Rotation.from_matrix(axes).as_quat()
 
 
-def _log_task_space(recording, result, ticks, index) -> None:
+def _log_task_space(recording, result, ticks) -> None:
     log = result.log
     command = log.command
-    for path, positions, color, radius, label in (
+    points = (
         (EE_ACTUAL, log.x, COLOR_ACTUAL, 0.015, "EE"),
         (EE_DESIRED, command.x_des, COLOR_DESIRED, 0.012, "x_des"),
         (HAND, log.hand, COLOR_HAND, 0.015, "hand"),
-    ):
+    )
+    for path, _, color, radius, label in points:
         recording.log(
             path,
             rr.Points3D.from_fields(colors=[color], radii=[radius], labels=[label]),
             static=True,
-        )
-        recording.send_columns(
-            path, indexes=index, columns=rr.Points3D.columns(positions=positions[ticks])
         )
     for name, positions, color in (
         ("actual", log.x, COLOR_ACTUAL),
@@ -311,20 +340,18 @@ def _log_task_space(recording, result, ticks, index) -> None:
                 rr.LineStrips3D([positions], colors=[(*color, 110)], radii=[0.0015]),
                 static=True,
             )
-    points = np.asarray(result.probe_points)
-    if len(points):
+    probes = np.asarray(result.probe_points)
+    if len(probes):
         recording.log(
             PROBES,
             rr.Points3D(
-                points,
-                labels=[f"p{i + 1}" for i in range(len(points))],
+                probes,
+                labels=[f"p{i + 1}" for i in range(len(probes))],
                 colors=[(120, 120, 120)],
                 radii=[0.01],
             ),
             static=True,
         )
-
-    half_sizes, quaternions = stiffness_ellipsoids(command.K_P[ticks])
     recording.log(
         STIFFNESS_ELLIPSOID,
         rr.Ellipsoids3D.from_fields(
@@ -332,67 +359,98 @@ def _log_task_space(recording, result, ticks, index) -> None:
         ),
         static=True,
     )
-    recording.send_columns(
-        STIFFNESS_ELLIPSOID,
-        indexes=index,
-        columns=rr.Ellipsoids3D.columns(
-            centers=log.x[ticks], half_sizes=half_sizes, quaternions=quaternions
-        ),
-    )
-
-    force = log.f_ext[ticks]
-    active = np.any(force != 0.0, axis=1)
-    if np.any(active):
+    perturbed = bool(np.any(log.f_ext[ticks] != 0.0))
+    if perturbed:
         recording.log(
             PERTURBATION, rr.Arrows3D.from_fields(colors=[COLOR_FORCE], radii=[0.006]), static=True
         )
-        # One arrow on the ticks the force acts, an empty batch (no arrow) on the others.
+
+    for block, index in _blocks(log, ticks):
+        for path, positions, *_ in points:
+            recording.send_columns(
+                path, indexes=index, columns=rr.Points3D.columns(positions=positions[block])
+            )
+        half_sizes, quaternions = stiffness_ellipsoids(command.K_P[block])
         recording.send_columns(
-            PERTURBATION,
+            STIFFNESS_ELLIPSOID,
             indexes=index,
-            columns=rr.Arrows3D.columns(
-                origins=log.x[ticks][active], vectors=FORCE_SCALE * force[active]
-            ).partition(active.astype(np.int64)),
+            columns=rr.Ellipsoids3D.columns(
+                centers=log.x[block], half_sizes=half_sizes, quaternions=quaternions
+            ),
         )
+        if perturbed:
+            force = log.f_ext[block]
+            active = np.any(force != 0.0, axis=1)
+            # One arrow on the ticks the force acts, an empty batch (no arrow) on the others.
+            recording.send_columns(
+                PERTURBATION,
+                indexes=index,
+                columns=rr.Arrows3D.columns(
+                    origins=log.x[block][active], vectors=FORCE_SCALE * force[active]
+                ).partition(active.astype(np.int64)),
+            )
 
 
-def _series(recording, path, index, values, names, colors) -> None:
-    recording.log(path, rr.SeriesLines(names=list(names), colors=list(colors)), static=True)
-    recording.send_columns(path, indexes=index, columns=rr.Scalars.columns(scalars=values))
+def _log_series(recording, log, ticks) -> None:
+    perturbed = bool(np.any(log.f_ext != 0.0))
+    for k, (block, index) in enumerate(_blocks(log, ticks)):
+        for path, values, names, colors in _series(log, block, perturbed=perturbed):
+            if k == 0:
+                recording.log(
+                    path, rr.SeriesLines(names=list(names), colors=list(colors)), static=True
+                )
+            recording.send_columns(path, indexes=index, columns=rr.Scalars.columns(scalars=values))
 
 
-def _log_series(recording, log, ticks, index) -> None:
-    command = log.command[ticks]
-    axes = (AXES, AXIS_COLORS)
-    _series(recording, ENERGY, index, command.energy, *axes)
-    _series(recording, STIFFNESS, index, np.diagonal(command.K_P, axis1=1, axis2=2), *axes)
-    _series(recording, DAMPING, index, np.diagonal(command.K_V, axis1=1, axis2=2), *axes)
-    _series(recording, VARIANCE_POSITION, index, command.variance[:, :3], *axes)
-    _series(recording, VARIANCE_VELOCITY, index, command.variance[:, 3:], *axes)
-    _series(recording, ERROR_POSITION, index, log.x[ticks] - command.x_des, *axes)
-    _series(recording, ERROR_VELOCITY, index, log.xd[ticks] - command.xd_des, *axes)
-    if np.any(log.f_ext != 0.0):
-        _series(recording, PERTURBATION_FORCE, index, log.f_ext[ticks], *axes)
+def _series(
+    log, block, *, perturbed: bool
+) -> Iterator[tuple[str, np.ndarray, Sequence[str], Sequence[tuple]]]:
+    """The ``plots/`` series at the ticks ``block``, shape (B,): ``(path, values (B, S),
+    names (S,), colors (S,))`` each; ``perturbed`` adds the perturbation force."""
+    command = log.command[block]
+    for path, values in (
+        (ENERGY, command.energy),
+        (STIFFNESS, np.diagonal(command.K_P, axis1=1, axis2=2)),
+        (DAMPING, np.diagonal(command.K_V, axis1=1, axis2=2)),
+        (VARIANCE_POSITION, command.variance[:, :3]),
+        (VARIANCE_VELOCITY, command.variance[:, 3:]),
+        (ERROR_POSITION, log.x[block] - command.x_des),
+        (ERROR_VELOCITY, log.xd[block] - command.xd_des),
+    ):
+        yield path, values, AXES, AXIS_COLORS
+    if perturbed:
+        yield PERTURBATION_FORCE, log.f_ext[block], AXES, AXIS_COLORS
     if log.tau is not None:
         joints = [f"joint{j + 1}" for j in range(log.tau.shape[1])]
-        tau = log.tau[ticks]
-        _series(recording, JOINT_TORQUE, index, tau, joints, JOINT_COLORS)
-        _series(recording, JOINT_TORQUE_RATIO, index, tau / log.tau_max, joints, JOINT_COLORS)
+        tau = log.tau[block]
+        yield JOINT_TORQUE, tau, joints, JOINT_COLORS
+        yield JOINT_TORQUE_RATIO, tau / log.tau_max, joints, JOINT_COLORS
 
 
-def _log_passivity(recording, result: RunResult, ticks, index) -> None:
+def _log_passivity(recording, result: RunResult, ticks) -> None:
     """The energy the varying stiffness injected so far (the running integral of the
     positive part of its power: sampled, it keeps every spike's energy) and the tank's
     level when there is a tank, [J/kg]."""
     assert result.injected_power is not None and result.tank_level is not None
-    dt = float(result.log.time[1] - result.log.time[0]) if len(result.log) > 1 else 0.0
-    injected = np.cumsum(np.clip(result.injected_power, 0.0, None)) * dt
-    columns, names = [injected[ticks]], ["injected energy"]
-    if not np.all(np.isnan(result.tank_level)):
-        columns.append(result.tank_level[ticks])
-        names.append("tank")
+    log, power, tank_level = result.log, result.injected_power, result.tank_level
+    dt = float(log.time[1] - log.time[0]) if len(log) > 1 else 0.0
+    tank = not np.all(np.isnan(tank_level))
+    names = ["injected energy", "tank"] if tank else ["injected energy"]
     colors = [(214, 39, 40), (31, 119, 180)][: len(names)]
-    _series(recording, PASSIVITY, index, np.stack(columns, axis=1), names, colors)
+    recording.log(PASSIVITY, rr.SeriesLines(names=names, colors=colors), static=True)
+    # The positive power summed through tick `last`, carried from block to block: summing on
+    # from it gives each tick the whole run's cumulative sum, bit for bit.
+    summed, last = 0.0, -1
+    for block, index in _blocks(log, ticks):
+        # running[i]: the positive power summed through tick last + i.
+        running = np.cumsum(np.r_[summed, np.clip(power[last + 1 : block[-1] + 1], 0.0, None)])
+        columns = [running[block - last] * dt]
+        if tank:
+            columns.append(tank_level[block])
+        recording.send_columns(
+            PASSIVITY, indexes=index, columns=rr.Scalars.columns(scalars=np.stack(columns, axis=1))
+        )
+        summed, last = running[-1], block[-1]
 
 
 def new_recording() -> rr.RecordingStream:
