@@ -13,6 +13,8 @@ from wam_mic.sim.scene import (
     SHOULDER_OFFSET,
     SceneConfig,
     build_scene,
+    disable_asset_cache,
+    set_asset_cache_capacity,
 )
 
 GRAVITY = 9.81
@@ -323,3 +325,36 @@ def test_reset_at_a_given_posture_puts_the_bag_and_hand_at_its_ee(scene, data):
     np.testing.assert_allclose(scene.hand_position(data), human_grip, atol=1e-12)
     with pytest.raises(InputError, match="qpos"):
         scene.reset(data, qpos=np.zeros(6))
+
+
+@pytest.fixture
+def asset_cache():
+    """MuJoCo's asset cache; its capacity is put back after the test."""
+    cache = mujoco.mj_getCache()
+    capacity = mujoco.mj_getCacheCapacity(cache)
+    yield cache
+    mujoco.mj_setCacheCapacity(cache, capacity)
+
+
+def test_asset_cache_keeps_the_meshes_only_while_on(scene, asset_cache):
+    capacity = mujoco.mj_getCacheCapacity(asset_cache)
+    assert disable_asset_cache() == capacity
+    assert mujoco.mj_getCacheCapacity(asset_cache) == mujoco.mj_getCacheSize(asset_cache) == 0
+    off = build_scene()
+    assert mujoco.mj_getCacheSize(asset_cache) == 0
+    assert set_asset_cache_capacity(1 << 30) == 0
+    on = build_scene()
+    assert 0 < mujoco.mj_getCacheSize(asset_cache) <= 1 << 30
+    # The cache changes what is kept, not what is built.
+    for built in (off, on):
+        assert built.model.nmesh == scene.model.nmesh > 0
+        np.testing.assert_array_equal(built.model.mesh_vert, scene.model.mesh_vert)
+        np.testing.assert_array_equal(built.model.mesh_face, scene.model.mesh_face)
+
+
+@pytest.mark.parametrize("capacity", [-1, 1.5, True, "1"])
+def test_a_bad_asset_cache_capacity_is_refused(asset_cache, capacity):
+    before = mujoco.mj_getCacheCapacity(asset_cache)
+    with pytest.raises(InputError, match="capacity"):
+        set_asset_cache_capacity(capacity)
+    assert mujoco.mj_getCacheCapacity(asset_cache) == before

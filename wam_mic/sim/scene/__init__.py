@@ -2,7 +2,9 @@
 
 Rooms: ``config`` (:class:`SceneConfig`, what is built), ``build`` (:func:`build_scene` and
 the :class:`Scene` handle the loop uses), ``props`` (floor, lights, cameras, pedestal, table,
-bag, the human's hand) and ``human`` (the rest of the human, visual only, posed on replay).
+bag, the human's hand), ``human`` (the rest of the human, visual only, posed on replay) and
+``asset_cache`` (MuJoCo's process-wide cache of compiled meshes, which a one-scene process
+turns off: :func:`disable_asset_cache`).
 """
 
 import os
@@ -14,6 +16,7 @@ from wam_mic.sim import gl
 if "MUJOCO_GL" not in os.environ and gl.use_egl():
     os.environ["MUJOCO_GL"] = "egl"
 
+from wam_mic.sim.scene.asset_cache import disable_asset_cache, set_asset_cache_capacity
 from wam_mic.sim.scene.build import N_JOINTS, Scene, build_scene
 from wam_mic.sim.scene.config import SHOULDER_OFFSET, SceneConfig
 from wam_mic.sim.scene.human import human_description_dir
@@ -28,5 +31,7 @@ __all__ = [
     "Scene",
     "SceneConfig",
     "build_scene",
+    "disable_asset_cache",
     "human_description_dir",
+    "set_asset_cache_capacity",
 ]

@@ -1,0 +1,62 @@
+"""MuJoCo's asset cache: the compiled meshes it keeps, process-wide, for the next compile.
+
+MuJoCo's compiler keeps what it decoded from asset files (the human's STL meshes here) in one
+cache per process, 500 MiB at most by default, so that compiling the same files again skips
+the decoding. :func:`~wam_mic.sim.scene.build_scene` leaves the cache as it finds it: a sweep
+worker, which builds a scene per run, keeps it on. Measured on this 2-core machine (MuJoCo
+4.0.1; a further build: the fastest of three):
+
+=============================================  ==========  ===========
+``build_scene()``                              cache on    cache off
+=============================================  ==========  ===========
+resident memory the first build adds           147 MB      102 MB
+wall time of the first build                   0.25 s      0.25 s
+wall time of each further build                0.08 s      0.14 s
+=============================================  ==========  ===========
+
+The difference in memory is the cache's copy of the meshes (~50 MB, ``mj_getCacheSize``: the
+human's, once from its URDF and once from the scene), kept for as long as the process lives.
+A process that builds one scene (a single run) has no use for it: :func:`disable_asset_cache`
+before the build.
+"""
+
+from __future__ import annotations
+
+import numbers
+
+import mujoco
+
+from wam_mic.errors import InputError
+
+
+def set_asset_cache_capacity(capacity: int) -> int:
+    """Set the capacity of MuJoCo's process-wide asset cache; return the previous capacity.
+
+    Args:
+        capacity: the most the cache may hold [bytes]; 0 turns it off and empties it.
+
+    Returns:
+        The capacity before the call [bytes], to restore it with a second call.
+
+    Raises:
+        InputError: ``capacity`` is not a non-negative integer.
+    """
+    valid = isinstance(capacity, numbers.Integral) and not isinstance(capacity, bool)
+    if not valid or capacity < 0:
+        raise InputError(f"capacity: expected a non-negative number of bytes, got {capacity!r}")
+    cache = mujoco.mj_getCache()
+    previous = int(mujoco.mj_getCacheCapacity(cache))
+    mujoco.mj_setCacheCapacity(cache, int(capacity))
+    return previous
+
+
+def disable_asset_cache() -> int:
+    """Turn MuJoCo's asset cache off for the rest of the process and empty it; return the
+    previous capacity [bytes].
+
+    For a process that builds one scene: called before :func:`~wam_mic.sim.scene.build_scene`,
+    it saves the ~50 MB copy of the meshes the cache would keep (see the module docstring),
+    at no cost to that build. It acts on every later MuJoCo compile in the process; undo it
+    with :func:`set_asset_cache_capacity` and the capacity returned.
+    """
+    return set_asset_cache_capacity(0)
