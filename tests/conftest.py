@@ -1,8 +1,51 @@
 """Shared fixtures."""
 
+import sys
 from pathlib import Path
 
 import pytest
+
+SLOWEST_FIRST = (
+    "test_sweeps.py",
+    "test_browser.py",
+    "test_run_outputs.py",
+    "test_scenarios.py",
+    "test_packaging.py",
+    "test_recording.py",
+    "test_faults.py",
+    "test_figures.py",
+    "test_reproducibility.py",
+    "test_cli.py",
+    "test_gp_scale.py",
+)
+"""Test files by decreasing wall time (``pytest -n 0 --durations=0``, summed per file), each
+above 4 s; the others follow in their own order. pytest-xdist hands whole files
+(``--dist loadfile``, its fixtures computed once) to whichever worker is free, in this
+order: the longest first, so that none starts last and keeps one core busy alone. An
+outdated order costs seconds, never a result."""
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    rank = {name: i for i, name in enumerate(SLOWEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: files whole
+
+
+def _as_from_a_terminal(module: str, *args: str) -> list[str]:
+    """The command line that runs ``python -m module args`` with SIGINT raising
+    KeyboardInterrupt, as in a terminal, whatever this process's SIGINT disposition: a
+    pytest started in the background ignores SIGINT, its children inherit that, and Python
+    then installs no handler of its own (a test sending SIGINT would see it ignored)."""
+    code = (
+        "import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+        f"sys.argv[0] = {module!r}; runpy.run_module({module!r}, run_name='__main__')"
+    )
+    return [sys.executable, "-c", code, *args]
+
+
+@pytest.fixture(scope="session")
+def terminal_command():
+    """``terminal_command("wam_mic.cli", "run", ...)``: see :func:`_as_from_a_terminal`."""
+    return _as_from_a_terminal
 
 
 @pytest.fixture(scope="session")

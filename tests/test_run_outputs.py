@@ -128,12 +128,14 @@ def test_a_rerun_replaces_the_folder_whole(tmp_path):
     ("signum", "code", "word"),
     [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")],
 )
-def test_a_signal_prints_one_line_exits_128_plus_n_and_leaves_nothing(tmp_path, signum, code, word):
+def test_a_signal_prints_one_line_exits_128_plus_n_and_leaves_nothing(
+    tmp_path, terminal_command, signum, code, word
+):
     scenario = tmp_path / "long.toml"
     scenario.write_text("duration = 400.0\n")  # the unit mass, 400k ticks: several seconds
     out = tmp_path / "out"
     process = subprocess.Popen(
-        [sys.executable, "-m", "wam_mic.cli", "run", str(scenario), "--out", str(out)],
+        terminal_command("wam_mic.cli", "run", str(scenario), "--out", str(out)),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

@@ -456,14 +456,14 @@ def test_errors_and_degraded_summaries_keep_their_status(tmp_path, monkeypatch):
     assert [(r["status"], r.get("ticks")) for r in rows] == [("error", None), ("degraded", 3)]
 
 
-def test_sigint_keeps_what_is_done_and_exits_130(tmp_path):
+def test_sigint_keeps_what_is_done_and_exits_130(tmp_path, terminal_command):
     path = write_sweep(
         tmp_path,
         'base = "base.toml"\n[[axis]]\nkey = "policy.lambda_R"\nlinspace = [0.05, 0.5, 40]\n',
     )
     out = tmp_path / "out"
     process = subprocess.Popen(
-        [sys.executable, "-m", "wam_mic.sweeps", str(path), "--out", str(out), "--workers", "1"],
+        terminal_command("wam_mic.sweeps", str(path), "--out", str(out), "--workers", "1"),
         stdout=subprocess.PIPE,
         text=True,
     )
