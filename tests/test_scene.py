@@ -12,6 +12,7 @@ from wam_mic.errors import InputError
 from wam_mic.sim.scene import (
     SHOULDER_OFFSET,
     SceneConfig,
+    asset_cache_off,
     build_scene,
     disable_asset_cache,
     set_asset_cache_capacity,
@@ -358,3 +359,13 @@ def test_a_bad_asset_cache_capacity_is_refused(asset_cache, capacity):
     with pytest.raises(InputError, match="capacity"):
         set_asset_cache_capacity(capacity)
     assert mujoco.mj_getCacheCapacity(asset_cache) == before
+
+
+def test_asset_cache_off_is_off_within_and_as_before_after(asset_cache):
+    set_asset_cache_capacity(1 << 28)
+    with asset_cache_off():
+        assert mujoco.mj_getCacheCapacity(asset_cache) == mujoco.mj_getCacheSize(asset_cache) == 0
+    assert mujoco.mj_getCacheCapacity(asset_cache) == 1 << 28
+    with pytest.raises(RuntimeError), asset_cache_off():
+        raise RuntimeError("a run that fails")
+    assert mujoco.mj_getCacheCapacity(asset_cache) == 1 << 28

@@ -16,7 +16,11 @@ from wam_mic.sim import gl
 if "MUJOCO_GL" not in os.environ and gl.use_egl():
     os.environ["MUJOCO_GL"] = "egl"
 
-from wam_mic.sim.scene.asset_cache import disable_asset_cache, set_asset_cache_capacity
+from wam_mic.sim.scene.asset_cache import (
+    asset_cache_off,
+    disable_asset_cache,
+    set_asset_cache_capacity,
+)
 from wam_mic.sim.scene.build import N_JOINTS, Scene, build_scene
 from wam_mic.sim.scene.config import SHOULDER_OFFSET, SceneConfig
 from wam_mic.sim.scene.human import human_description_dir
@@ -30,6 +34,7 @@ __all__ = [
     "TABLE_TOP",
     "Scene",
     "SceneConfig",
+    "asset_cache_off",
     "build_scene",
     "disable_asset_cache",
     "human_description_dir",

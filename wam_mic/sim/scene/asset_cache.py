@@ -22,7 +22,9 @@ before the build.
 
 from __future__ import annotations
 
+import contextlib
 import numbers
+from collections.abc import Iterator
 
 import mujoco
 
@@ -60,3 +62,15 @@ def disable_asset_cache() -> int:
     with :func:`set_asset_cache_capacity` and the capacity returned.
     """
     return set_asset_cache_capacity(0)
+
+
+@contextlib.contextmanager
+def asset_cache_off() -> Iterator[None]:
+    """Within the ``with`` block, :func:`disable_asset_cache`; after it, the capacity as it was
+    (what the cache dropped is not brought back): for one run inside a longer process, such as
+    :func:`wam_mic.cli.main` called from Python."""
+    previous = disable_asset_cache()
+    try:
+        yield
+    finally:
+        set_asset_cache_capacity(previous)
