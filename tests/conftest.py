@@ -1,25 +1,39 @@
 """Shared fixtures."""
 
+import os
 import sys
 from pathlib import Path
 
-import pytest
+# One BLAS/OpenMP thread in each test process and in what it starts: pytest-xdist already runs
+# one worker per core, and a BLAS pool per worker of one thread per core oversubscribes the
+# machine (OpenBLAS's idle threads spin). Measured on 2 cores: 117 s -> 98 s of CPU, 71 s ->
+# 60 s of wall time for the suite. Numbers differ from a multi-threaded BLAS in the last bits
+# only, which every cross-configuration comparison here allows for. Set before NumPy loads
+# (here, in the workers); threadpoolctl catches a BLAS a plugin loaded earlier.
+for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
+
+import pytest  # noqa: E402
+from threadpoolctl import threadpool_limits  # noqa: E402
+
+threadpool_limits(limits=1)
 
 SLOWEST_FIRST = (
     "test_sweeps.py",
     "test_browser.py",
+    "test_recording.py",
     "test_run_outputs.py",
     "test_scenarios.py",
-    "test_packaging.py",
-    "test_recording.py",
-    "test_faults.py",
     "test_figures.py",
     "test_reproducibility.py",
+    "test_faults.py",
     "test_cli.py",
+    "test_packaging.py",
     "test_gp_scale.py",
+    "test_gmm.py",
 )
-"""Test files by decreasing wall time (``pytest -n 0 --durations=0``, summed per file), each
-above 4 s; the others follow in their own order. pytest-xdist hands whole files
+"""Test files by decreasing CPU time (each alone: ``pytest -n 0 tests/FILE``), each above 4 s;
+the others follow in their own order. pytest-xdist hands whole files
 (``--dist loadfile``, its fixtures computed once) to whichever worker is free, in this
 order: the longest first, so that none starts last and keeps one core busy alone. An
 outdated order costs seconds, never a result."""
