@@ -271,7 +271,10 @@ def run(
     far_field = far_field_command(gp)
     scene = None
     if scenario.plant.kind == "wam":
-        # Imported here: the unit-mass runs need neither MuJoCo nor Pinocchio.
+        # Imported here, before the clock starts: the unit-mass runs need neither MuJoCo nor
+        # Pinocchio, and a first run's imports (~0.5 s) are not its simulation's wall time.
+        from wam_mic.control.impedance import ControllerConfig, ControlMode
+        from wam_mic.sim.loop import WamRunConfig, simulate_wam
         from wam_mic.sim.scene import build_scene
 
         scene = build_scene(scene_config(scenario))
@@ -292,9 +295,6 @@ def run(
         )
         if scene is None:
             return simulate_pointmass(sampled, hand, dt=dt, **common), guarded, shaper
-        from wam_mic.control.impedance import ControllerConfig, ControlMode
-        from wam_mic.sim.loop import WamRunConfig, simulate_wam
-
         mode = ControlMode(scenario.plant.compensation)
         config = WamRunConfig(controller=ControllerConfig(mode=mode))
         log = simulate_wam(sampled, hand, scene=scene, config=config, monitor=monitor, **common)
