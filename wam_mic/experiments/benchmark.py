@@ -196,11 +196,11 @@ LOOP_CASES = (
     ("transport, GP every tick", "transport", 1000.0, 1, 10.0),
     ("transport, GP at 100 Hz", "transport", 100.0, 1, 15.0),
     ("transport, N = 4005, every tick", "transport", 1000.0, 5, 5.0),
-    ("transport, N = 4005, at 100 Hz", "transport", 100.0, 5, 15.0),
+    ("transport, N = 4005, at 100 Hz", "transport", 100.0, 5, None),
     ("gmm_comparison, GMR every tick", "gmm_comparison", 1000.0, 1, 5.0),
 )
 """The loop's cases: label, scenario, ``policy.rate`` [Hz], ``demonstrations.gp_uses``, and
-the real-time factor the performance issue asks of it."""
+the real-time factor the performance issue asks of it (``None``: it asks none)."""
 
 
 def physics_per_tick(scenario) -> float:
@@ -267,12 +267,12 @@ def loop_cases(repeats: int = 3):
     return rows
 
 
-def _loop_line(label: str, ours: float, physics: float, dt: float, target: float) -> str:
+def _loop_line(label: str, ours: float, physics: float, dt: float, target: float | None) -> str:
     """``label: ours X us/tick (RTF) physics Y us/tick (RTF) physics / ours = Z target``."""
     return (
         f"loop, {label:<30} ours {1e6 * ours:6.1f} us/tick (RTF {dt / ours:5.1f})   physics "
         f"{1e6 * physics:6.1f} us/tick (RTF {dt / physics:5.1f})   physics / ours = "
-        f"{physics / ours:5.2f}   target RTF >= {target:g}"
+        f"{physics / ours:5.2f}   " + ("" if target is None else f"target RTF >= {target:g}")
     )
 
 
