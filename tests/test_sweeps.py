@@ -8,6 +8,7 @@ import importlib
 import importlib.util
 import json
 import math
+import multiprocessing
 import os
 import signal
 import subprocess
@@ -480,7 +481,7 @@ def test_sigint_keeps_what_is_done_and_exits_130(tmp_path, terminal_command):
 
 
 def test_one_short_wam_variant_runs_in_a_worker(tmp_path):
-    """MuJoCo and Pinocchio in a spawned worker, on the bundled perturbation scenario."""
+    """MuJoCo and Pinocchio in a pool worker, on the bundled perturbation scenario."""
     path = tmp_path / "wam.toml"
     path.write_text(
         'base = "perturbation"\n'
@@ -495,3 +496,30 @@ def test_one_short_wam_variant_runs_in_a_worker(tmp_path):
     assert row["status"] == "ok" and 0.0 <= row["torques.saturated_fraction"] <= 1.0
     assert row["perturbations.0.max_deviation_m.x1"] > 0 and row["perturbations.1.start_s"] == 0.1
     assert len([c for c in row if c.startswith("torques.max_abs_Nm.")]) == 7
+
+
+def _materialised_folder(bundle, digest, pipe) -> None:
+    pipe.send(str(sweep_worker._materialise(bundle, digest)))
+
+
+def test_a_pool_worker_removes_its_demonstration_folder_when_it_ends():
+    """The local pool's workers (forked from the forkserver, or spawned) leave no temporary
+    folder behind: forked ones end through os._exit, where only multiprocessing's finalizers
+    run, not atexit's."""
+    from wam_mic.sweeps.execute import pool_context
+
+    context = pool_context()
+    assert context.get_start_method() == (
+        "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+    )
+    digest = hashlib.sha256(b"demo").hexdigest()
+    receive, send = context.Pipe(duplex=False)
+    process = context.Process(
+        target=_materialised_folder, args=({digest: ("demo.npz", b"demo")}, digest, send)
+    )
+    process.start()
+    written = Path(receive.recv())
+    process.join(timeout=60)
+    assert process.exitcode == 0
+    assert written.name == "demo.npz" and written.parent.parent.name.startswith("wam_mic_sweep_")
+    assert not written.parent.parent.exists()

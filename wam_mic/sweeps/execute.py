@@ -3,7 +3,9 @@
 Backends:
 
 - ``local`` (the default): a :class:`concurrent.futures.ProcessPoolExecutor` of ``workers``
-  processes started by ``spawn`` (MuJoCo's OpenGL and ``fork`` do not mix).
+  processes, forked from Python's forkserver where the platform has one (see
+  :func:`pool_context`), else spawned; never forked from the driver (MuJoCo's OpenGL and
+  ``fork`` from a process that may hold a context or threads do not mix).
 - ``ray`` (``pip install 'wam_mic[cluster]'``): a local Ray instance of ``workers`` CPUs,
   its servers on loopback only, its dashboard and usage statistics off (unless Ray was
   imported and configured before); or an existing cluster (``address``), whose nodes need
@@ -353,11 +355,37 @@ def _failed(task: Task, exc: BaseException) -> Outcome:
     return Outcome(task.hash, "error", 0.0, None, message)
 
 
+PRELOAD = ("wam_mic.sweeps.worker", "wam_mic.experiments.run")
+"""What the forkserver imports once, before it forks any worker: the run's Python layers
+(NumPy, SciPy, the policies), none of MuJoCo, Pinocchio or OpenGL, which a worker imports
+itself when its scenario needs them."""
+
+
+def pool_context() -> multiprocessing.context.BaseContext:
+    """How the local pool starts its workers: ``forkserver`` where the platform has it (Linux,
+    macOS), else ``spawn``.
+
+    The forkserver is a fresh, single-threaded Python process, started once per driver
+    process, that imports :data:`PRELOAD` and then forks each worker on request: a worker is
+    ready in ~10 ms instead of the ~0.7 s of a spawned interpreter importing wam_mic again
+    (measured on 2 cores: a pool of 2 running 4 unit-mass tasks, 0.67 s spawned, 0.01 s
+    forked once the server is up; starting the server costs one spawn, 0.6 s). A worker
+    forked from it holds no thread and no OpenGL context of the driver's. Its environment is
+    the server's, taken when the first pool of the process started it.
+    """
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(list(PRELOAD))
+    return context
+
+
 def _local(tasks: list[Task], bundle: Bundle, workers: int) -> Generator[Outcome, None, None]:
-    """Run ``tasks`` on a spawn-started process pool; yield outcomes as they finish."""
+    """Run ``tasks`` on a process pool (see :func:`pool_context`); yield outcomes as they
+    finish."""
     if not tasks:
         return
-    context = multiprocessing.get_context("spawn")
+    context = pool_context()
 
     def new_pool() -> ProcessPoolExecutor:
         return ProcessPoolExecutor(
@@ -375,7 +403,7 @@ def _local(tasks: list[Task], bundle: Bundle, workers: int) -> Generator[Outcome
             while queue and len(running) < 2 * workers:  # a short queue: quick to stop
                 task = queue.pop()
                 # Each task carries its demonstrations: through the pool's queue, whose
-                # feeder notices a dead worker, not through spawn's pipe, on which a large
+                # feeder notices a dead worker, not through the start pipe, on which a large
                 # initializer argument blocks forever when a worker dies starting up.
                 needed = {sha: bundle[sha] for _, sha in task.demonstrations}
                 try:

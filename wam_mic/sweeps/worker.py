@@ -10,7 +10,7 @@ The same function serves every backend, so the results do not depend on which on
 
 from __future__ import annotations
 
-import atexit
+import multiprocessing.util
 import os
 import shutil
 import signal
@@ -98,7 +98,12 @@ def _materialise(bundle: Bundle, digest: str) -> Path:
     if digest not in _written:
         if _folder is None:
             _folder = Path(tempfile.mkdtemp(prefix="wam_mic_sweep_"))
-            atexit.register(shutil.rmtree, _folder, ignore_errors=True)
+            # Removed when the process ends normally: a pool worker forked from the
+            # forkserver leaves through os._exit, which runs multiprocessing's finalizers
+            # but not atexit's (a spawned worker and the driver run both).
+            multiprocessing.util.Finalize(
+                None, shutil.rmtree, args=(_folder,), kwargs={"ignore_errors": True}, exitpriority=0
+            )
         name, data = bundle[digest]
         path = _folder / digest[:16] / name
         path.parent.mkdir(parents=True, exist_ok=True)
