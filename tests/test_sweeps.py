@@ -8,11 +8,11 @@ import importlib
 import importlib.util
 import json
 import math
-import multiprocessing
 import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 from types import SimpleNamespace
@@ -498,28 +498,21 @@ def test_one_short_wam_variant_runs_in_a_worker(tmp_path):
     assert len([c for c in row if c.startswith("torques.max_abs_Nm.")]) == 7
 
 
-def _materialised_folder(bundle, digest, pipe) -> None:
-    pipe.send(str(sweep_worker._materialise(bundle, digest)))
-
-
-def test_a_pool_worker_removes_its_demonstration_folder_when_it_ends():
-    """The local pool's workers (forked from the forkserver, or spawned) leave no temporary
-    folder behind: forked ones end through os._exit, where only multiprocessing's finalizers
-    run, not atexit's."""
-    from wam_mic.sweeps.execute import pool_context
-
-    context = pool_context()
-    assert context.get_start_method() == (
-        "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
-    )
-    digest = hashlib.sha256(b"demo").hexdigest()
-    receive, send = context.Pipe(duplex=False)
-    process = context.Process(
-        target=_materialised_folder, args=({digest: ("demo.npz", b"demo")}, digest, send)
-    )
-    process.start()
-    written = Path(receive.recv())
-    process.join(timeout=60)
-    assert process.exitcode == 0
-    assert written.name == "demo.npz" and written.parent.parent.name.startswith("wam_mic_sweep_")
-    assert not written.parent.parent.exists()
+def test_a_task_leaves_no_copy_of_its_demonstrations(tmp_path, monkeypatch):
+    """Each task's demonstration copies are removed when it ends, run or failed, on every
+    backend (a pool worker forked from the forkserver, or a Ray worker, ends without running
+    atexit)."""
+    temporary = tmp_path / "tmp"
+    temporary.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(temporary))  # where mkdtemp writes
+    sweep = load_sweep(write_sweep(tmp_path, SMALL))
+    variants = resolve(sweep, tmp_path / "runs")
+    bundle, entries = demonstration_bundle(variants[:1])
+    task = sweep_worker.Task(variants[0].hash, "base", variants[0].toml, entries[variants[0].hash])
+    assert sweep_worker.run_task(task, bundle).status == "ok"
+    assert list(temporary.iterdir()) == []
+    broken = {sha: (name, b"not a zip file") for sha, (name, _) in bundle.items()}
+    outcome = sweep_worker.run_task(task, broken)
+    assert outcome.status == "bad_input" and "not a readable NPZ" in outcome.error
+    assert "wam_mic_sweep_" not in outcome.error  # named as the scenario names it
+    assert list(temporary.iterdir()) == []

@@ -3,16 +3,14 @@
 A :class:`Task` carries the resolved scenario as TOML text and names its demonstrations by
 SHA-256; the :data:`Bundle` carries their bytes (with each task on the local pool, once
 through the object store on Ray). The worker writes
-them into a folder of its own, points the scenario at them, runs it and returns an
+them into a temporary folder of the task's own, points the scenario at them, runs it and returns an
 :class:`Outcome`: the summary, or the error, and (with recordings) the review files' bytes.
 The same function serves every backend, so the results do not depend on which one ran them.
 """
 
 from __future__ import annotations
 
-import multiprocessing.util
 import os
-import shutil
 import signal
 import sys
 import tempfile
@@ -69,8 +67,6 @@ class Outcome:
     ``recording.rrd``), with recordings only."""
 
 
-_folder: Path | None = None
-_written: dict[str, Path] = {}
 _limited = False
 
 
@@ -92,51 +88,46 @@ def initialise(ignore_sigint: bool = True) -> None:
         _limited = True
 
 
-def _materialise(bundle: Bundle, digest: str) -> Path:
-    """The local file holding the demonstration ``digest`` (written once per process)."""
-    global _folder
-    if digest not in _written:
-        if _folder is None:
-            _folder = Path(tempfile.mkdtemp(prefix="wam_mic_sweep_"))
-            # Removed when the process ends normally: a pool worker forked from the
-            # forkserver leaves through os._exit, which runs multiprocessing's finalizers
-            # but not atexit's (a spawned worker and the driver run both).
-            multiprocessing.util.Finalize(
-                None, shutil.rmtree, args=(_folder,), kwargs={"ignore_errors": True}, exitpriority=0
-            )
-        name, data = bundle[digest]
-        path = _folder / digest[:16] / name
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_bytes(data)
-        _written[digest] = path
-    return _written[digest]
+def _materialise(bundle: Bundle, digest: str, folder: Path) -> Path:
+    """Write the demonstration ``digest`` into ``folder``; return the file."""
+    name, data = bundle[digest]
+    path = folder / digest[:16] / name
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(data)
+    return path
 
 
 def run_task(task: Task, bundle: Bundle) -> Outcome:
     """Run one variant; every failure is caught and returned as the outcome's status."""
     started = time.perf_counter()
     local: dict[str, str] = {}
-    try:
-        from wam_mic.experiments.run import run
-        from wam_mic.experiments.scenario import scenario_from_dict
+    # The demonstrations' copies live as long as the task: removed however it ends (short of
+    # a killed process), on every backend (a Ray worker, or a pool worker forked from the
+    # forkserver, ends without running atexit). Writing them costs ~1 ms a task.
+    with tempfile.TemporaryDirectory(prefix="wam_mic_sweep_") as tmp:
+        try:
+            from wam_mic.experiments.run import run
+            from wam_mic.experiments.scenario import scenario_from_dict
 
-        initialise(ignore_sigint=False)
-        local = {str(_materialise(bundle, sha)): text for text, sha in task.demonstrations}
-        table = tomllib.loads(task.toml)
-        table.setdefault("demonstrations", {})["files"] = list(local)
-        folder = next(iter(local), ".")
-        scenario = scenario_from_dict(
-            table, name=task.name, base_dir=Path(folder).parent, source=f"variant {task.hash}"
-        )
-        result = run(scenario)
-        files = _review_files(result, task.rate) if task.recordings else {}
-        summary = result.summary
-        status = summary.get("status", "ok") if isinstance(summary, dict) else "ok"
-        return Outcome(task.hash, str(status), time.perf_counter() - started, summary, None, files)
-    except InputError as exc:
-        status, message = "bad_input", str(exc)
-    except Exception as exc:  # a failed variant is recorded; the sweep goes on
-        status, message = "error", f"{type(exc).__name__}: {exc}"
+            initialise(ignore_sigint=False)
+            local = {
+                str(_materialise(bundle, sha, Path(tmp))): text for text, sha in task.demonstrations
+            }
+            table = tomllib.loads(task.toml)
+            table.setdefault("demonstrations", {})["files"] = list(local)
+            scenario = scenario_from_dict(
+                table, name=task.name, base_dir=Path(tmp), source=f"variant {task.hash}"
+            )
+            result = run(scenario)
+            files = _review_files(result, task.rate) if task.recordings else {}
+            summary = result.summary
+            status = summary.get("status", "ok") if isinstance(summary, dict) else "ok"
+            elapsed = time.perf_counter() - started
+            return Outcome(task.hash, str(status), elapsed, summary, None, files)
+        except InputError as exc:
+            status, message = "bad_input", str(exc)
+        except Exception as exc:  # a failed variant is recorded; the sweep goes on
+            status, message = "error", f"{type(exc).__name__}: {exc}"
     for path, text in local.items():  # name the files as the scenario does, not the copies
         message = message.replace(path, text)
     message = " ".join(message.split())
