@@ -118,12 +118,13 @@ def _run(args) -> int:
     if args.video and scenario.plant.kind != "wam":
         raise InputError("--video: only WAM runs have a scene to render")
     out_dir = args.out or Path("runs") / scenario.name
-    with contextlib.ExitStack() as one_scene, OutputFolder(out_dir) as folder:
-        if scenario.plant.kind == "wam":
-            # One scene: MuJoCo's cached copy of its meshes (~50 MB) would never be read.
-            from wam_mic.sim.scene import asset_cache_off
+    one_scene: contextlib.AbstractContextManager[None] = contextlib.nullcontext()
+    if scenario.plant.kind == "wam":
+        # One scene: MuJoCo's cached copy of its meshes (~50 MB) would never be read.
+        from wam_mic.sim.scene import asset_cache_off
 
-            one_scene.enter_context(asset_cache_off())
+        one_scene = asset_cache_off()
+    with one_scene, OutputFolder(out_dir) as folder:
         viewer = live = None
         if args.spawn:
             from wam_mic.review import spawn_viewer

@@ -312,22 +312,19 @@ def stiffness_ellipsoids(K_P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _log_task_space(recording, result, ticks) -> None:
     log = result.log
     command = log.command
+    # Each moving point: its entity, positions, colour, radius, label, and its path's name.
     points = (
-        (EE_ACTUAL, log.x, COLOR_ACTUAL, 0.015, "EE"),
-        (EE_DESIRED, command.x_des, COLOR_DESIRED, 0.012, "x_des"),
-        (HAND, log.hand, COLOR_HAND, 0.015, "hand"),
+        (EE_ACTUAL, log.x, COLOR_ACTUAL, 0.015, "EE", "actual"),
+        (EE_DESIRED, command.x_des, COLOR_DESIRED, 0.012, "x_des", "desired"),
+        (HAND, log.hand, COLOR_HAND, 0.015, "hand", "hand"),
     )
-    for path, _, color, radius, label in points:
+    for path, _, color, radius, label, _ in points:
         recording.log(
             path,
             rr.Points3D.from_fields(colors=[color], radii=[radius], labels=[label]),
             static=True,
         )
-    for name, positions, color in (
-        ("actual", log.x, COLOR_ACTUAL),
-        ("desired", command.x_des, COLOR_DESIRED),
-        ("hand", log.hand, COLOR_HAND),
-    ):
+    for _, positions, color, _, _, name in points:
         recording.log(
             f"{PATHS}/{name}",
             rr.LineStrips3D([positions[ticks]], colors=[color], radii=[0.002]),
