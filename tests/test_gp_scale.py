@@ -174,7 +174,34 @@ def test_low_rank_returns_exactly_the_prior_far_from_the_data():
 # -- the single-query path, the unchecked gains, the choice of method ------------------------
 
 
+@pytest.mark.parametrize("n_demos", [1, 5])
+def test_the_compiled_query_equals_the_dtc_formulas_in_scipy(n_demos):
+    """The low-rank query (a compiled loop: forward substitution, phi' weights, phi' M phi)
+    against the module docstring's formulas in scipy, on the factor it was fitted with."""
+    hand, x, xd = _bundled(n_demos)
+    _, fast = _policies(hand, x, xd)
+    gp, p = fast.gp, fast.parameters
+    posterior = gp._low_rank
+    queries = np.vstack([hand[::11], hand[::17] + 0.03, _probes(hand[400])])
+    k = p.signal_variance * np.exp(-cdist(posterior.Z, queries, "sqeuclidean") / p.length_scale**2)
+    k[cdist(posterior.Z, queries) > CUTOFF * p.length_scale] = 0.0
+    phi = scipy.linalg.solve_triangular(posterior.L_mm, k, lower=True)
+    mean = phi.T @ posterior.weights
+    variance = p.signal_variance - np.einsum("mk,mn,nk->k", phi, posterior.M, phi)
+    ours_mean, ours_variance = posterior.predict(queries, p.length_scale, p.signal_variance)
+    # Round-off of another summation order (measured at most 3.7e-13 m or m/s, 1.8e-15 of
+    # variance, N = 4005); about 30x that, for other CPUs' vector widths.
+    np.testing.assert_allclose(ours_mean, mean, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(ours_variance, variance, rtol=0, atol=5e-14)
+    # A NaN query gives NaN, never the prior that an all-zero kernel vector would.
+    nan_mean, nan_variance = posterior.predict_one(
+        np.array([np.nan, 0.0, 0.0]), p.length_scale, p.signal_variance
+    )
+    assert np.all(np.isnan(nan_mean)) and np.isnan(nan_variance)
+
+
 def test_low_rank_single_queries_equal_the_batch():
+    """One compiled query serves both: bit for bit."""
     hand, x, xd = _random_curve(4, T=300)
     _, fast = _policies(hand, x, xd)
     queries = np.vstack([hand[::13], _probes(hand[50])])
@@ -182,9 +209,7 @@ def test_low_rank_single_queries_equal_the_batch():
     for i, query in enumerate(queries):
         single = fast(query)
         for name in ("x_des", "xd_des", "K_P", "K_V", "variance", "energy"):
-            np.testing.assert_allclose(
-                getattr(single, name), getattr(batch[i], name), rtol=1e-9, atol=1e-12
-            )
+            np.testing.assert_array_equal(getattr(single, name), getattr(batch[i], name))
     # One output: scalars, as for the exact GP.
     gp = GaussianProcess(method="low_rank")
     gp.fit(hand, x[:, 0])

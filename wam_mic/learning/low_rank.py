@@ -31,13 +31,14 @@ transport demonstrations (T = 4005) need 319 inducing inputs at ``tolerance = 1e
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
-from scipy.linalg.blas import dtrsv
-from scipy.spatial.distance import cdist
 from threadpoolctl import threadpool_limits
+
+from wam_mic._jit import kernel
 
 CUTOFF = 6.0
 """Radius beyond which an inducing input is dropped from a query, in length scales:
@@ -94,7 +95,8 @@ class LowRankPosterior:
     Z: np.ndarray
     """Inducing inputs, shape (m, D_in): the pivots, a subset of the training inputs."""
     L_mm: np.ndarray
-    """Lower Cholesky factor of ``K(Z, Z)``, shape (m, m), Fortran order for BLAS."""
+    """Lower Cholesky factor of ``K(Z, Z)``, shape (m, m), C order (the compiled query
+    substitutes forward row by row)."""
     weights: np.ndarray
     """``A^-1 Phi' (Y - m)``, shape (m, D_out): the mean is ``m + phi(x)' weights``."""
     M: np.ndarray
@@ -139,42 +141,104 @@ class LowRankPosterior:
         lml = -0.5 * quadratic - 0.5 * D_out * (log_det + T * np.log(2.0 * np.pi))
         return cls(
             Z=X[pivots].copy(),
-            L_mm=np.asfortranarray(Phi[pivots]),
+            L_mm=np.ascontiguousarray(Phi[pivots]),
             weights=weights,
             M=M,
             log_marginal_likelihood=float(lml),
         )
 
-    def _k_m(self, X: np.ndarray, length_scale: float, signal_variance: float) -> np.ndarray:
-        """``k(Z, X)``, shape (m, M), zero beyond the cutoff, for queries X (M, D_in)."""
-        sq_dist = cdist(self.Z, X, "sqeuclidean")
-        k = signal_variance * np.exp(-sq_dist / length_scale**2)
-        k[sq_dist > (CUTOFF * length_scale) ** 2] = 0.0
-        return k
-
     def predict(
         self, X: np.ndarray, length_scale: float, signal_variance: float
     ) -> tuple[np.ndarray, np.ndarray]:
         """Residual mean (M, D_out) and latent variance (M,) at queries X (M, D_in)."""
-        k = self._k_m(X, length_scale, signal_variance)
-        phi = scipy.linalg.solve_triangular(self.L_mm, k, lower=True, check_finite=False)
-        variance = signal_variance - np.einsum("mk,mn,nk->k", phi, self.M, phi)
-        return phi.T @ self.weights, variance
+        X = np.ascontiguousarray(X, dtype=float)
+        mean = np.empty((X.shape[0], self.weights.shape[1]))
+        variance = np.empty(X.shape[0])
+        _predict_rows(
+            self.Z,
+            self.L_mm,
+            self.weights,
+            self.M,
+            X,
+            length_scale,
+            signal_variance,
+            mean,
+            variance,
+        )
+        return mean, variance
 
     def predict_one(
         self, x: np.ndarray, length_scale: float, signal_variance: float
     ) -> tuple[np.ndarray, float]:
-        """Residual mean (D_out,) and latent variance at one query x (D_in,)."""
-        # The 1 kHz loop's query. Its numbers are kept bit for bit (a chaotic run, such as
-        # the perturbation scenario's 30 % saturated pushes, turns a last-bit change of the
-        # squared distances into 1e-4 of its summary): the einsum distances, not a product
-        # with ones; A.dot(b), the same BLAS call as A @ b at less overhead.
-        diff = self.Z - x
-        sq_dist = np.einsum("md,md->m", diff, diff)
-        cutoff = (CUTOFF * length_scale) ** 2
-        if sq_dist.min() > cutoff:
-            return np.zeros(self.weights.shape[1]), signal_variance
-        k = signal_variance * np.exp(sq_dist * (-1.0 / length_scale**2))
-        k[sq_dist > cutoff] = 0.0
-        phi = dtrsv(self.L_mm, k, lower=1, overwrite_x=1)
-        return phi.dot(self.weights), signal_variance - phi.dot(self.M.dot(phi))
+        """Residual mean (D_out,) and latent variance at one query x (D_in,): the numbers of
+        :meth:`predict`, bit for bit (the same compiled query)."""
+        mean = np.empty(self.weights.shape[1])
+        variance = _predict_one(
+            self.Z, self.L_mm, self.weights, self.M, x, length_scale, signal_variance, mean
+        )
+        return mean, variance
+
+
+@kernel(reassociate=True)
+def _query(Z, L_mm, weights, M, x, length_scale, signal_variance, phi, mean):
+    """One query: the residual mean into ``mean`` (D_out,), the latent variance returned.
+
+    ``phi`` (m,) is scratch. The kernel vector ``k_m(x)``, zero beyond the cutoff, then
+    ``phi = L_mm^-1 k_m`` by forward substitution row by row (a dot product along a
+    contiguous row of ``L_mm`` each), ``mean = phi' weights`` accumulated as each ``phi_i``
+    is final, and ``phi' M phi`` from the lower triangle of the symmetric ``M``.
+    """
+    m, d_in = Z.shape
+    d_out = weights.shape[1]
+    cutoff = (CUTOFF * length_scale) ** 2
+    scale = -1.0 / length_scale**2
+    near = False
+    for i in range(m):
+        sq_dist = 0.0
+        for j in range(d_in):
+            diff = Z[i, j] - x[j]
+            sq_dist += diff * diff
+        if sq_dist <= cutoff:
+            phi[i] = signal_variance * math.exp(sq_dist * scale)
+            near = True
+        else:  # beyond the cutoff (or a NaN query)
+            phi[i] = 0.0
+    mean[:] = 0.0
+    if not near:
+        for j in range(d_in):
+            if math.isnan(x[j]):  # no number, not the prior
+                mean[:] = np.nan
+                return np.nan
+        return signal_variance  # no inducing input within the cutoff: exactly the prior
+    for i in range(m):  # forward substitution, row by row: a dot product each
+        below = 0.0
+        for j in range(i):
+            below += L_mm[i, j] * phi[j]
+        phi_i = (phi[i] - below) / L_mm[i, i]
+        phi[i] = phi_i
+        for o in range(d_out):
+            mean[o] += phi_i * weights[i, o]
+    # phi' M phi = sum_i M_ii phi_i^2 + 2 sum_{j < i} M_ij phi_i phi_j, M symmetric.
+    quadratic = 0.0
+    for i in range(m):
+        below = 0.0
+        for j in range(i):
+            below += M[i, j] * phi[j]
+        quadratic += phi[i] * (M[i, i] * phi[i] + 2.0 * below)
+    return signal_variance - quadratic
+
+
+@kernel(reassociate=True)
+def _predict_one(Z, L_mm, weights, M, x, length_scale, signal_variance, mean):
+    """:func:`_query` with its scratch allocated."""
+    phi = np.empty(Z.shape[0])
+    return _query(Z, L_mm, weights, M, x, length_scale, signal_variance, phi, mean)
+
+
+@kernel(reassociate=True)
+def _predict_rows(Z, L_mm, weights, M, X, length_scale, signal_variance, mean, variance):
+    """:func:`_query` at each row of ``X`` (n, D_in), into ``mean`` (n, D_out) and
+    ``variance`` (n,)."""
+    phi = np.empty(Z.shape[0])
+    for r in range(X.shape[0]):
+        variance[r] = _query(Z, L_mm, weights, M, X[r], length_scale, signal_variance, phi, mean[r])

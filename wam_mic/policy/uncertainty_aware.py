@@ -8,6 +8,7 @@ from typing import Literal
 
 import numpy as np
 
+from wam_mic._jit import kernel
 from wam_mic._validate import finite_array, positive_scalar
 from wam_mic.errors import InputError, NotFittedError
 from wam_mic.gains.lqr import lqr_gains_diagonal
@@ -168,19 +169,8 @@ class UncertaintyAwarePolicy:
             query: a finite float64 array of shape (D_in,), the policy fitted; not checked.
         """
         mean, variance = self.gp.predict_one(query)  # variance: one float for all outputs
-        # Eq. (9)-(11) and lqr_gains_diagonal per axis in Python floats (IEEE arithmetic and
-        # a correctly rounded sqrt, as NumPy's), q_pos = q_vel = 1 / variance; the gains,
-        # energy and variance then come out of one array.
-        lambda_E, lambda_R = self.parameters.lambda_E, self.parameters.lambda_R
-        q = 1.0 / variance
-        values = [0.0] * 21 + [variance] * 6  # K_P (9), K_V (9), energy (3), variance (6)
-        for i, v in enumerate(mean[3:].tolist()):
-            energy = v * v + lambda_E
-            q_over_r = q / (lambda_R / energy)
-            k_P = math.sqrt(q_over_r)
-            values[4 * i], values[9 + 4 * i] = k_P, math.sqrt(q_over_r + 2.0 * k_P)
-            values[18 + i] = energy
-        out = np.array(values)
+        out = np.empty(27)  # K_P (9), K_V (9), energy (3), variance (6)
+        _command_values(mean, variance, self.parameters.lambda_E, self.parameters.lambda_R, out)
         gains = out[:18].reshape(2, 3, 3)
         return ImpedanceCommand(
             x_des=mean[:3],
@@ -212,3 +202,25 @@ class UncertaintyAwarePolicy:
 def _diag(diagonals: np.ndarray) -> np.ndarray:
     """Diagonal matrices from diagonals of shape (..., n): shape (..., n, n)."""
     return diagonals[..., :, None] * np.eye(diagonals.shape[-1])
+
+
+@kernel()
+def _command_values(mean, variance, lambda_E, lambda_R, out):
+    """Eq. (9)-(11) and :func:`~wam_mic.gains.lqr_gains_diagonal` for one query, into ``out``
+    (27,): ``K_P`` (9, row-major), ``K_V`` (9), ``energy`` (3), ``variance`` (6).
+
+    ``mean`` (6,) is the GP's ``[x_des, xd_des]``, ``variance`` their shared variance, so
+    ``q_pos = q_vel = 1 / variance`` and ``r = lambda_R / energy`` per axis. IEEE arithmetic
+    and correctly rounded square roots, as NumPy's: the numbers of the batch path, bit for bit.
+    """
+    out[:] = 0.0
+    out[21:] = variance
+    q = 1.0 / variance
+    for i in range(3):
+        v = mean[3 + i]
+        energy = v * v + lambda_E
+        q_over_r = q / (lambda_R / energy)
+        k_P = math.sqrt(q_over_r)
+        out[4 * i] = k_P
+        out[9 + 4 * i] = math.sqrt(q_over_r + 2.0 * k_P)
+        out[18 + i] = energy

@@ -1,0 +1,52 @@
+"""Compiled kernels of the 1 kHz tick: numba's nopython mode, cached on disk.
+
+A tick works on 3- to 153-element arrays, where each NumPy, BLAS or LAPACK call from Python
+costs 0.3-1 us of overhead against a few hundred nanoseconds of arithmetic. The per-tick
+maths (the low-rank GP query, the impedance controller's torques) is therefore written once
+as loops that numba compiles to machine code, each kernel one call from Python, and tested
+against the library path it replaces (scipy's triangular solve, LAPACK's Cholesky, the
+textbook control law).
+
+The compiled code is cached beside its module (``__pycache__``), or in numba's user cache
+where that folder is not writable, so a process compiles a kernel only the first time it
+ever runs on a machine (about a second each) and loads it afterwards (milliseconds). The
+cache is specific to the CPU: another machine compiles its own.
+
+Floating point: IEEE semantics throughout (a NaN stays a NaN, a division by zero gives an
+infinity, never an exception: ``error_model="numpy"``). A kernel built with
+``reassociate=True`` may also reorder sums and fuse multiply-adds, so that its loops run on
+SIMD lanes; its results then differ from the library's in the last bits (tested within a
+stated tolerance) and between CPUs, never between two runs on one machine.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, TypeVar, cast
+
+import numba
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+_REASSOCIATE = frozenset({"reassoc", "contract"})
+"""LLVM's fast-math flags that reorder and fuse arithmetic; not ``nnan``, ``ninf``: the kernels
+test for NaN and infinity."""
+
+
+def kernel(*, reassociate: bool = False) -> Callable[[F], F]:
+    """Compile a function in nopython mode, cached on disk, with IEEE error semantics.
+
+    Args:
+        reassociate: allow sums to be reordered and multiply-adds fused (SIMD loops).
+    """
+
+    def compile_(function: F) -> F:
+        compiled = numba.njit(
+            cache=True,
+            nogil=True,
+            error_model="numpy",
+            fastmath=set(_REASSOCIATE) if reassociate else False,
+        )(function)
+        return cast(F, compiled)  # a Dispatcher, called as the function it compiles
+
+    return compile_
