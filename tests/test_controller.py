@@ -5,12 +5,14 @@ import dataclasses
 import mujoco
 import numpy as np
 import pytest
+import scipy.linalg
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from wam_mic import ImpedanceCommand
 from wam_mic.control import ControllerConfig, ControlMode, ImpedanceController, rotation_error
+from wam_mic.control.impedance import _cholesky, _solve_cholesky
 from wam_mic.errors import InputError
 from wam_mic.robot import WamModel, wam_xml_path
 from wam_mic.sim import simulate_pointmass
@@ -272,7 +274,7 @@ def test_the_wam_loop_queries_once_per_tick_and_logs_what_it_applied(wam):
 def test_the_loops_fast_paths_equal_the_checked_ones(wam):
     """The per-tick shortcuts against their checked or general forms, bit for bit:
     WamModel.state on the loop's float64 pair (one finiteness test) against lists (the full
-    checks), the controller's torques_quiet against torques, and the scene's joint accessors
+    checks), and the scene's joint accessors
     (slices) against MuJoCo's joint addresses."""
     from wam_mic.sim.scene import SceneConfig, build_scene
 
@@ -286,15 +288,6 @@ def test_the_loops_fast_paths_equal_the_checked_ones(wam):
     with pytest.raises(InputError, match="q: "):
         wam.state(np.r_[np.inf, q[1:]], np.zeros(7))
 
-    # ImpedanceController.torques_quiet, the loop's call inside one np.errstate.
-    controller = _controller(wam, ControlMode.UNIT_MASS, payload_force=(0.5, -0.3, 1.5))
-    command = _command(fast.x + rng.normal(0.0, 0.02, 3), k_P=80.0, k_V=12.0)
-    with np.errstate(over="ignore", invalid="ignore"):
-        quiet = controller.torques_quiet(q, qd, fast, command)
-    loud = controller.torques(q, qd, fast, command)
-    for a, b in zip(quiet, loud, strict=True):
-        np.testing.assert_array_equal(a, b)
-
     scene = build_scene(SceneConfig())
     data = mujoco.MjData(scene.model)
     data.qpos[:] = rng.normal(size=scene.model.nq)
@@ -307,18 +300,35 @@ def test_the_loops_fast_paths_equal_the_checked_ones(wam):
     assert np.any(data.qpos[scene.qpos_adr] != 0.0) and np.any(data.qvel[scene.dof_adr] != 0.0)
 
 
-def test_the_posture_torque_skips_the_limit_push_only_where_it_is_zero(wam):
-    """Inside the free range the push is skipped (tested in Python floats): bit for bit the
-    clipped formula there, in the margins and beyond, and NaN stays NaN."""
-    controller = _controller(wam, ControlMode.UNIT_MASS)
-    c = controller.config
+def test_the_compiled_law_factorises_and_solves_as_lapack():
+    """The controller's own Cholesky and solves (inside its compiled law) against LAPACK's,
+    and its test of definiteness."""
     rng = np.random.default_rng(7)
-    low, high = wam.q_min + c.limit_margin, wam.q_max - c.limit_margin
-    for spread in (0.1, 0.1, 1.0, 1.0, 3.0, 3.0):
-        q, qd = wam.q_home + rng.normal(0.0, spread, 7), rng.normal(0.0, 0.5, 7)
-        expected = c.K_null * (controller.q_posture - q) - c.D_null * qd
-        expected += c.K_limit * (np.minimum(np.maximum(q, low), high) - q)
-        np.testing.assert_array_equal(controller._posture_torque(q, qd), expected)
-    q = wam.q_home.copy()
-    q[3] = np.nan
-    assert np.isnan(controller._posture_torque(q, np.zeros(7))[3])
+    for n in (6, 7):
+        for _ in range(20):
+            B = rng.normal(size=(n, n))
+            A = B @ B.T + 0.1 * np.eye(n)
+            A_lower = np.tril(A)  # only the lower triangle is read
+            L = np.full((n, n), np.nan)
+            assert _cholesky(A_lower, L)
+            np.testing.assert_allclose(
+                L, np.linalg.cholesky(A), rtol=0, atol=1e-13 * np.abs(A).max()
+            )
+            b = rng.normal(size=n)
+            x = b.copy()
+            _solve_cholesky(L, x)
+            expected = scipy.linalg.cho_solve((np.linalg.cholesky(A), True), b)
+            np.testing.assert_allclose(x, expected, rtol=1e-10, atol=1e-12)
+        indefinite = np.eye(n)
+        indefinite[n - 1, n - 1] = -1e-9
+        assert not _cholesky(indefinite, np.empty((n, n)))
+        assert not _cholesky(np.full((n, n), np.nan), np.empty((n, n)))
+
+
+def test_a_non_finite_joint_state_falls_back(wam):
+    controller = _controller(wam, ControlMode.UNIT_MASS)
+    state = wam.state(wam.q_home, np.zeros(7))
+    for q, qd in [(np.r_[np.nan, wam.q_home[1:]], np.zeros(7)), (wam.q_home, np.full(7, np.inf))]:
+        out = controller.torques(q, qd, state, _command(state.x))
+        assert out.fallback and np.all(np.isfinite(out.tau))
+        assert np.all(np.abs(out.tau) <= wam.tau_max)

@@ -25,6 +25,7 @@ from collections.abc import Callable
 from typing import Any, TypeVar, cast
 
 import numba
+from numba import types
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -32,21 +33,43 @@ _REASSOCIATE = frozenset({"reassoc", "contract"})
 """LLVM's fast-math flags that reorder and fuse arithmetic; not ``nnan``, ``ninf``: the kernels
 test for NaN and infinity."""
 
+# Argument types of the kernels with a fixed signature: float64 arrays that a kernel reads
+# (any layout, writable or not: both convert to these) and that it writes (C order).
+IN_1D = types.Array(types.float64, 1, "A", readonly=True)
+IN_2D = types.Array(types.float64, 2, "A", readonly=True)
+IN_2D_C = types.Array(types.float64, 2, "C", readonly=True)
+OUT_1D = types.Array(types.float64, 1, "C")
+OUT_2D = types.Array(types.float64, 2, "C")
+FLOAT = types.float64
+INT = types.int64
+BOOL = types.boolean
+NONE = types.none
 
-def kernel(*, reassociate: bool = False) -> Callable[[F], F]:
+
+def kernel(signature=None, *, reassociate: bool = False) -> Callable[[F], F]:
     """Compile a function in nopython mode, cached on disk, with IEEE error semantics.
 
     Args:
+        signature: the one signature to compile, e.g. ``FLOAT(IN_1D, OUT_1D)``, at import
+            (or loaded from the cache): other float64 layouts and read-only arrays convert to
+            it, so a caller never triggers another compilation, and anything else (a list,
+            integers) raises ``TypeError``. ``None``: compiled lazily for each new type of
+            argument, for the helpers that only other kernels call.
         reassociate: allow sums to be reordered and multiply-adds fused (SIMD loops).
     """
 
     def compile_(function: F) -> F:
-        compiled = numba.njit(
+        options: dict[str, Any] = dict(
             cache=True,
             nogil=True,
             error_model="numpy",
             fastmath=set(_REASSOCIATE) if reassociate else False,
-        )(function)
+        )
+        compiled = (
+            numba.njit(**options)(function)
+            if signature is None
+            else numba.njit([signature], **options)(function)
+        )
         return cast(F, compiled)  # a Dispatcher, called as the function it compiles
 
     return compile_

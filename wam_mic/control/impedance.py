@@ -17,18 +17,17 @@ saturate at the actuator limits. Two dynamics-compensation modes (:class:`Contro
   arm, whose apparent mass is ``Lambda``; gravity alone is compensated.
 
 Both add ``N^T tau_0`` with ``N^T = I - J^T Jbar^T``, ``Jbar = M^-1 J^T Lambda``, and
-``tau_0`` a posture PD towards ``q_posture`` plus a push away from joint limits. ``Lambda``
-and ``M^-1 J^T`` come from :func:`wam_mic.robot.operational_space`, the one place they are
-computed (Cholesky, damped by ``singular_damping``).
+``tau_0`` a posture PD towards ``q_posture`` plus a push away from joint limits. ``Lambda =
+(J M^-1 J^T + singular_damping I)^-1`` comes from two Cholesky factorisations, as in
+:func:`wam_mic.robot.operational_space` (no explicit inverse); a matrix that is not positive
+definite makes the controller fall back to gravity compensation.
 
-A tick runs at 1 kHz on 3- to 7-element arrays, where NumPy's per-call overhead (a few
-hundred ns) outweighs the arithmetic, so the code keeps the calls few and cheap: each
-quantity is computed once, the 7x7 projector ``N^T`` is applied as
-``J^T Lambda (M^-1 J^T)^T tau_0`` rather than formed, products are ``A.dot(b)`` (the same
-BLAS call as ``A @ b``, at half its overhead), and the checks are two, each one call: the
-command's finiteness (a policy may send anything) and the torques' bounds (which also
-catches a non-finite or overflowing state). Whatever it is fed, the controller returns
-finite torques within the limits.
+A tick runs at 1 kHz on 3- to 7-element arrays, where each NumPy or LAPACK call from Python
+costs more than its arithmetic, so the whole law is one compiled kernel (:mod:`wam_mic._jit`):
+one call a tick, its loops written in the order of the equations above, and tested against
+the textbook law with explicit inverses. The projector ``N^T`` is applied as
+``J^T Lambda (M^-1 J^T)^T tau_0``, never formed. Whatever it is fed (a NaN, an infinity, a
+number that overflows), the controller returns finite torques within the limits.
 """
 
 from __future__ import annotations
@@ -40,10 +39,9 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
+from wam_mic._jit import BOOL, IN_1D, IN_2D, INT, OUT_1D, kernel
 from wam_mic.assets import N_JOINTS
-from wam_mic.errors import InputError
-from wam_mic.policy.command import ImpedanceCommand, impedance_force
-from wam_mic.robot.wam import operational_space
+from wam_mic.policy.command import ImpedanceCommand
 
 
 class ControlMode(enum.Enum):
@@ -100,7 +98,7 @@ class ControllerConfig:
     singular_damping: float = 1e-6
     """Added to the diagonal of ``J M^-1 J^T`` before inverting it for ``Lambda`` (damped
     least squares), [1/kg], > 0: keeps ``Lambda`` finite at a singularity (see
-    :func:`wam_mic.robot.operational_space`)."""
+    :func:`wam_mic.robot.operational_space`, which computes the same ``Lambda``)."""
     payload_force: tuple[float, float, float] = (0.0, 0.0, 0.0)
     """Feed-forward force on the flange, task frame, [N]: e.g. the carried bag's weight share,
     upwards, so the policy's (sometimes very soft) stiffness does not have to hold it."""
@@ -126,31 +124,9 @@ class ControlOutput(NamedTuple):
 def rotation_error(R_ref: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Rotation vector of ``R_ref R^T``, shape (3,), [rad], in the frame of both rotations'
     columns: the rotation that takes ``R`` to ``R_ref`` (log map, robust near 0 and pi)."""
-    return np.array(_log_map(R_ref, R))
-
-
-def _log_map(R_ref: np.ndarray, R: np.ndarray) -> tuple[float, float, float]:
-    """:func:`rotation_error` as three Python floats."""
-    E = R_ref.dot(R.T)
-    # Python floats: a 3x3 log map costs less in scalars than in NumPy calls.
-    (e00, e01, e02), (e10, e11, e12), (e20, e21, e22) = E.tolist()
-    cos = min(max(0.5 * (e00 + e11 + e22 - 1.0), -1.0), 1.0)
-    angle = math.acos(cos)
-    skew = (0.5 * (e21 - e12), 0.5 * (e02 - e20), 0.5 * (e10 - e01))
-    if angle < 1e-6:
-        return skew  # sin(angle) ~ angle: the skew part is the rotation vector
-    if np.pi - angle < 1e-3:
-        # Near pi the skew part vanishes; the symmetric part cos I + (1 - cos) n n^T gives
-        # the axis n up to sign, and the (small) skew part gives the sign.
-        nn = (0.5 * (E + E.T) - cos * np.eye(3)) / (1.0 - cos)
-        k = int(np.argmax(np.diag(nn)))
-        axis = nn[:, k] / np.sqrt(nn[k, k])
-        if axis @ np.array(skew) < 0.0:
-            axis = -axis
-        e0, e1, e2 = (angle * axis).tolist()
-        return e0, e1, e2
-    scale = angle / math.sin(angle)
-    return scale * skew[0], scale * skew[1], scale * skew[2]
+    e = np.empty(3)
+    _log_map(np.asarray(R_ref, dtype=float), np.asarray(R, dtype=float), e)
+    return e
 
 
 class ImpedanceController:
@@ -182,90 +158,60 @@ class ImpedanceController:
         self.q_max = np.asarray(q_max, dtype=float).copy()
         self.q_posture = np.asarray(q_posture, dtype=float).copy()
         self.R_ref = np.asarray(R_ref, dtype=float).copy()
-        self._payload = np.r_[self.config.payload_force, 0.0, 0.0, 0.0]  # force, no torque
         self.joint_damping = (
             np.zeros(N_JOINTS) if joint_damping is None else np.asarray(joint_damping, float)
         )
         if np.any(self.tau_max <= 0) or self.tau_max.shape != (N_JOINTS,):
             raise ValueError("tau_max: expected 7 positive torque limits")
-        # Constant per controller: computed once, not every tick.
+        # The compiled law's constants, packed once (one argument each, not twenty).
         c = self.config
-        self._tau_min = -self.tau_max
-        self._q_free_min = self.q_min + c.limit_margin  # the limit push acts below / above
-        self._q_free_max = self.q_max - c.limit_margin
-        self._free_range = list(
-            zip(self._q_free_min.tolist(), self._q_free_max.tolist(), strict=True)
+        self._constants = np.array(
+            [c.K_rot, c.D_rot, c.K_null, c.D_null, c.K_limit, c.singular_damping, *c.payload_force]
         )
-
-    def _posture_torque(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        c = self.config
-        tau_0 = c.K_null * (self.q_posture - q) - c.D_null * qd
-        # Push out of the margin near each limit: clipping q to the free range moves it by
-        # (q_min + margin - q) below it, -(q - (q_max - margin)) above it, 0 inside. Inside
-        # (the common tick, tested in Python floats) the push is exactly 0: skipped.
-        for value, (low, high) in zip(q.tolist(), self._free_range, strict=True):
-            if not low <= value <= high:  # also a NaN
-                q_free = np.minimum(np.maximum(q, self._q_free_min), self._q_free_max)
-                tau_0 += c.K_limit * (q_free - q)
-                break
-        return tau_0
+        self._joints = np.stack(
+            [
+                self.q_posture,
+                self.q_min + c.limit_margin,  # the limit push acts below / above these
+                self.q_max - c.limit_margin,
+                self.tau_max,
+                self.joint_damping,
+            ]
+        )
+        self._unit_mass = c.mode is ControlMode.UNIT_MASS
 
     def torques(self, q, qd, state: ArmState, command: ImpedanceCommand) -> ControlOutput:
-        """One control tick.
+        """One control tick: one call of the compiled law.
 
         Args:
             q, qd: joint positions [rad] and velocities [rad/s], shape (7,).
             state: the arm's kinematics and dynamics at ``(q, qd)``.
             command: one (non-batched) command from a policy.
         """
-        # Finite but absurd inputs (1e300 m away) overflow to inf: caught, not warned.
-        with np.errstate(over="ignore", invalid="ignore"):
-            return self.torques_quiet(q, qd, state, command)
-
-    def torques_quiet(self, q, qd, state: ArmState, command: ImpedanceCommand) -> ControlOutput:
-        """:meth:`torques` for a caller that holds ``np.errstate(over="ignore",
-        invalid="ignore")`` around all its ticks, as the simulation loop does: the same
-        torques, without entering that context at every tick (1-2 us of a 1 kHz tick)."""
-        # One cheap test of the whole command: a NaN or inf in either factor of a dot
-        # product makes it non-finite (NaN * 0 and inf * 0 are NaN); a finite command large
-        # enough to overflow it (entries beyond 1e154) falls back too, as its torques would.
-        if not math.isfinite(np.vdot(command.K_P, command.K_V) + command.x_des.dot(command.xd_des)):
-            return self._fallback(state)
-        try:
-            return self._torques(q, qd, state, command)
-        except InputError:  # M not positive definite: no arm's, but a caller's mistake
-            return self._fallback(state)
-
-    def _torques(self, q, qd, state: ArmState, command: ImpedanceCommand) -> ControlOutput:
-        c = self.config
-        J = state.J
-        u = impedance_force(
-            command.K_P, command.K_V, command.x_des, command.xd_des, state.x, state.xd
+        arrays = (
+            q,
+            qd,
+            state.x,
+            state.xd,
+            state.R,
+            state.J,
+            state.M,
+            state.h,
+            state.g,
+            state.Jdot_qd,
+            command.K_P,
+            command.K_V,
+            command.x_des,
+            command.xd_des,
         )
-        Lambda, M_inv_JT = operational_space(J, state.M, c.singular_damping)
-        # The orientation's PD, alpha = K_rot e_rot - D_rot omega, in Python floats.
-        e0, e1, e2 = _log_map(self.R_ref, state.R)
-        w0, w1, w2 = J[3:].dot(qd).tolist()
-        K, D = c.K_rot, c.D_rot
-        a = np.array((*u.tolist(), K * e0 - D * w0, K * e1 - D * w1, K * e2 - D * w2))
-        tau_0 = self._posture_torque(q, qd)
-
-        if c.mode is ControlMode.UNIT_MASS:
-            wrench = Lambda.dot(a - state.Jdot_qd) + self._payload
-            bias = state.h + self.joint_damping * qd
-        else:
-            wrench = a + self._payload
-            bias = state.g
-        # N^T tau_0 = tau_0 - J^T Jbar^T tau_0: the posture torque in the dynamically consistent
-        # null space, Jbar^T = Lambda (M^-1 J^T)^T; applied, not formed as a 7x7 matrix.
-        tau = J.T.dot(wrench - Lambda.dot(M_inv_JT.T.dot(tau_0))) + bias + tau_0
-        # One test for the common tick: within the limits, hence finite (NaN compares False).
-        if (np.abs(tau) <= self.tau_max).all():
-            return ControlOutput(tau, u, wrench, False, False)  # by position: 0.3 us less
-        if not np.isfinite(tau).all():
+        out = np.empty(16)  # tau (7), u (3), wrench (6): ControlOutput views it
+        constants = self.R_ref, self._constants, self._joints, self._unit_mass, out
+        try:
+            status = _control_law(*arrays, *constants)
+        except TypeError:  # not float64 arrays (lists, integers): converted, then the law
+            status = _control_law(*(np.asarray(a, dtype=float) for a in arrays), *constants)
+        if status == _FALLBACK:
             return self._fallback(state)
-        clipped = np.minimum(np.maximum(tau, self._tau_min), self.tau_max)
-        return ControlOutput(tau=clipped, u=u, wrench=wrench, saturated=True, fallback=False)
+        return ControlOutput(out[:7], out[7:10], out[10:], status == _SATURATED, False)
 
     def _fallback(self, state: ArmState) -> ControlOutput:
         """Gravity compensation alone (or zero torque if even that is not finite)."""
@@ -274,3 +220,226 @@ class ImpedanceController:
         return ControlOutput(
             tau=tau, u=np.zeros(3), wrench=np.zeros(6), saturated=False, fallback=True
         )
+
+
+@kernel()
+def _cholesky(A, L):
+    """``A = L L^T`` for a symmetric ``A`` (n, n), reading its lower triangle, into ``L``;
+    ``False`` if ``A`` is not positive definite (a pivot <= 0, or not finite)."""
+    n = A.shape[0]
+    for j in range(n):
+        pivot = A[j, j]
+        for k in range(j):
+            pivot -= L[j, k] * L[j, k]
+        if not pivot > 0.0 or not math.isfinite(pivot):
+            return False
+        L[j, j] = math.sqrt(pivot)
+        for i in range(j + 1, n):
+            value = A[i, j]
+            for k in range(j):
+                value -= L[i, k] * L[j, k]
+            L[i, j] = value / L[j, j]
+        for i in range(j):
+            L[i, j] = 0.0
+    return True
+
+
+@kernel()
+def _solve_lower(L, b):
+    """``b <- L^-1 b`` for a lower-triangular ``L`` (n, n): forward substitution."""
+    for i in range(L.shape[0]):
+        value = b[i]
+        for k in range(i):
+            value -= L[i, k] * b[k]
+        b[i] = value / L[i, i]
+
+
+@kernel()
+def _solve_cholesky(L, b):
+    """``b <- (L L^T)^-1 b``: forward, then back substitution."""
+    _solve_lower(L, b)
+    for i in range(L.shape[0] - 1, -1, -1):
+        value = b[i]
+        for k in range(i + 1, L.shape[0]):
+            value -= L[k, i] * b[k]
+        b[i] = value / L[i, i]
+
+
+@kernel()
+def _log_map(R_ref, R, e):
+    """The rotation vector of ``R_ref R^T``, shape (3,) [rad], into ``e``: robust near 0
+    (the skew part) and near pi (the axis from the symmetric part, its sign from the skew)."""
+    E = np.empty((3, 3))  # R_ref R^T
+    for i in range(3):
+        for j in range(3):
+            E[i, j] = R_ref[i, 0] * R[j, 0] + R_ref[i, 1] * R[j, 1] + R_ref[i, 2] * R[j, 2]
+    cos = min(max(0.5 * (E[0, 0] + E[1, 1] + E[2, 2] - 1.0), -1.0), 1.0)
+    angle = math.acos(cos)
+    e[0] = 0.5 * (E[2, 1] - E[1, 2])
+    e[1] = 0.5 * (E[0, 2] - E[2, 0])
+    e[2] = 0.5 * (E[1, 0] - E[0, 1])
+    if angle < 1e-6:
+        return  # sin(angle) ~ angle: the skew part is the rotation vector
+    if math.pi - angle < 1e-3:
+        # Near pi the skew part vanishes; the symmetric part cos I + (1 - cos) n n^T gives
+        # the axis n up to sign, and the (small) skew part gives the sign.
+        k = 0
+        for i in range(1, 3):
+            if E[i, i] > E[k, k]:
+                k = i
+        nn_kk = (E[k, k] - cos) / (1.0 - cos)
+        axis = np.empty(3)
+        for i in range(3):
+            nn_ik = (0.5 * (E[i, k] + E[k, i]) - (cos if i == k else 0.0)) / (1.0 - cos)
+            axis[i] = nn_ik / math.sqrt(nn_kk)
+        if axis[0] * e[0] + axis[1] * e[1] + axis[2] * e[2] < 0.0:
+            for i in range(3):
+                axis[i] = -axis[i]
+        for i in range(3):
+            e[i] = angle * axis[i]
+        return
+    scale = angle / math.sin(angle)
+    for i in range(3):
+        e[i] *= scale
+
+
+_WITHIN_LIMITS, _SATURATED, _FALLBACK = 0, 1, 2
+"""What :func:`_control_law` returns: torques within the limits, clipped to them, or none
+(the caller falls back to gravity compensation)."""
+
+
+_LAW = INT(
+    *(IN_1D, IN_1D),  # q, qd
+    *(IN_1D, IN_1D, IN_2D, IN_2D, IN_2D, IN_1D, IN_1D, IN_1D),  # x, xd, R, J, M, h, g, Jdot_qd
+    *(IN_2D, IN_2D, IN_1D, IN_1D),  # K_P, K_V, x_des, xd_des
+    *(IN_2D, IN_1D, IN_2D, BOOL, OUT_1D),  # R_ref, constants, joints, unit_mass, out
+)
+
+
+@kernel(_LAW)
+def _control_law(
+    q,
+    qd,
+    x,
+    xd,
+    R,
+    J,
+    M,
+    h,
+    g,
+    Jdot_qd,
+    K_P,
+    K_V,
+    x_des,
+    xd_des,
+    R_ref,
+    constants,
+    joints,
+    unit_mass,
+    out,
+):
+    """The module docstring's law, into ``out`` (16,): ``tau`` (7) [N m], ``u`` (3), ``wrench``
+    (6). Returns :data:`_WITHIN_LIMITS`, :data:`_SATURATED` or :data:`_FALLBACK`.
+
+    ``constants`` (9,): ``K_rot, D_rot, K_null, D_null, K_limit, singular_damping`` and the
+    payload force (3); ``joints`` (5, 7): ``q_posture``, the free
+    range's lower and upper ends, ``tau_max``, the joint damping ``D``.
+    """
+    # The command, tested as a whole: a NaN or inf in either factor of a product makes the
+    # sum non-finite (NaN * 0 is NaN), and so does a finite command large enough to overflow.
+    check = 0.0
+    for i in range(3):
+        check += x_des[i] * xd_des[i]
+        for j in range(3):
+            check += K_P[i, j] * K_V[i, j]
+    if not math.isfinite(check):
+        return _FALLBACK
+    K_rot, D_rot, K_null, D_null, K_limit, damping = constants[:6]
+
+    # u = K_P (x_des - x) + K_V (xd_des - xd)                                     (Eq. 2)
+    a = np.empty(6)  # [u; alpha], the task-space acceleration (or wrench) command
+    for i in range(3):
+        a[i] = 0.0
+        for j in range(3):
+            a[i] += K_P[i, j] * (x_des[j] - x[j]) + K_V[i, j] * (xd_des[j] - xd[j])
+    # alpha = K_rot e_rot - D_rot omega, omega = J_rot qd
+    e_rot = np.empty(3)
+    _log_map(R_ref, R, e_rot)
+    for i in range(3):
+        omega = 0.0
+        for k in range(7):
+            omega += J[3 + i, k] * qd[k]
+        a[3 + i] = K_rot * e_rot[i] - D_rot * omega
+
+    # M = L L^T; A = L^-1 J^T, so that J M^-1 J^T = A^T A; A^T A + damping I = C C^T.
+    L = np.empty((7, 7))
+    if not _cholesky(M, L):
+        return _FALLBACK
+    A = np.empty((7, 6))
+    for c in range(6):
+        A[:, c] = J[c]
+        _solve_lower(L, A[:, c])
+    S = np.empty((6, 6))
+    for i in range(6):
+        for j in range(i + 1):
+            S[i, j] = 0.0
+            for k in range(7):
+                S[i, j] += A[k, i] * A[k, j]
+        S[i, i] += damping
+    C = np.empty((6, 6))
+    if not _cholesky(S, C):
+        return _FALLBACK
+
+    # tau_0: the posture PD, and the push out of the margin near each joint limit.
+    q_posture, q_low, q_high, tau_max, D = joints[0], joints[1], joints[2], joints[3], joints[4]
+    tau_0 = np.empty(7)
+    for k in range(7):
+        tau_0[k] = K_null * (q_posture[k] - q[k]) - D_null * qd[k]
+        if q[k] < q_low[k]:
+            tau_0[k] += K_limit * (q_low[k] - q[k])
+        elif q[k] > q_high[k]:
+            tau_0[k] += K_limit * (q_high[k] - q[k])
+
+    # The wrench and the bias: UNIT_MASS Lambda (a - Jdot qd) + payload, h + D qd; IMPEDANCE
+    # a + payload, g.
+    tau = out[:7]
+    wrench = out[10:]
+    wrench[:] = a
+    if unit_mass:
+        for i in range(6):
+            wrench[i] -= Jdot_qd[i]
+        _solve_cholesky(C, wrench)  # Lambda (a - Jdot qd) = (C C^T)^-1 (a - Jdot qd)
+        for k in range(7):
+            tau[k] = h[k] + D[k] * qd[k] + tau_0[k]
+    else:
+        for k in range(7):
+            tau[k] = g[k] + tau_0[k]
+    for i in range(3):
+        wrench[i] += constants[6 + i]
+    # N^T tau_0 = tau_0 - J^T Jbar^T tau_0, Jbar^T tau_0 = Lambda (M^-1 J^T)^T tau_0, with
+    # (M^-1 J^T)^T tau_0 = A^T (L^-1 tau_0).
+    y = tau_0.copy()
+    _solve_lower(L, y)
+    z = np.empty(6)
+    for i in range(6):
+        z[i] = 0.0
+        for k in range(7):
+            z[i] += A[k, i] * y[k]
+    _solve_cholesky(C, z)
+    # tau = J^T (wrench - Jbar^T tau_0) + bias + tau_0
+    for k in range(7):
+        for i in range(6):
+            tau[k] += J[i, k] * (wrench[i] - z[i])
+    out[7:10] = a[:3]
+
+    within = True
+    for k in range(7):
+        if not abs(tau[k]) <= tau_max[k]:  # also a NaN
+            within = False
+    if within:
+        return _WITHIN_LIMITS
+    for k in range(7):
+        if not math.isfinite(tau[k]):
+            return _FALLBACK
+        tau[k] = min(max(tau[k], -tau_max[k]), tau_max[k])
+    return _SATURATED

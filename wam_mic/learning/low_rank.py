@@ -38,7 +38,7 @@ import numpy as np
 import scipy.linalg
 from threadpoolctl import threadpool_limits
 
-from wam_mic._jit import kernel
+from wam_mic._jit import FLOAT, IN_1D, IN_2D_C, NONE, OUT_1D, OUT_2D, kernel
 
 CUTOFF = 6.0
 """Radius beyond which an inducing input is dropped from a query, in length scales:
@@ -142,7 +142,7 @@ class LowRankPosterior:
         return cls(
             Z=X[pivots].copy(),
             L_mm=np.ascontiguousarray(Phi[pivots]),
-            weights=weights,
+            weights=np.ascontiguousarray(weights),  # C order, as the compiled query reads it
             M=M,
             log_marginal_likelihood=float(lml),
         )
@@ -228,14 +228,17 @@ def _query(Z, L_mm, weights, M, x, length_scale, signal_variance, phi, mean):
     return signal_variance - quadratic
 
 
-@kernel(reassociate=True)
+@kernel(FLOAT(IN_2D_C, IN_2D_C, IN_2D_C, IN_2D_C, IN_1D, FLOAT, FLOAT, OUT_1D), reassociate=True)
 def _predict_one(Z, L_mm, weights, M, x, length_scale, signal_variance, mean):
     """:func:`_query` with its scratch allocated."""
     phi = np.empty(Z.shape[0])
     return _query(Z, L_mm, weights, M, x, length_scale, signal_variance, phi, mean)
 
 
-@kernel(reassociate=True)
+@kernel(
+    NONE(IN_2D_C, IN_2D_C, IN_2D_C, IN_2D_C, IN_2D_C, FLOAT, FLOAT, OUT_2D, OUT_1D),
+    reassociate=True,
+)
 def _predict_rows(Z, L_mm, weights, M, X, length_scale, signal_variance, mean, variance):
     """:func:`_query` at each row of ``X`` (n, D_in), into ``mean`` (n, D_out) and
     ``variance`` (n,)."""

@@ -8,7 +8,7 @@ from typing import Literal
 
 import numpy as np
 
-from wam_mic._jit import kernel
+from wam_mic._jit import FLOAT, IN_1D, NONE, OUT_1D, kernel
 from wam_mic._validate import finite_array, positive_scalar
 from wam_mic.errors import InputError, NotFittedError
 from wam_mic.gains.lqr import lqr_gains_diagonal
@@ -204,7 +204,7 @@ def _diag(diagonals: np.ndarray) -> np.ndarray:
     return diagonals[..., :, None] * np.eye(diagonals.shape[-1])
 
 
-@kernel()
+@kernel(NONE(IN_1D, FLOAT, FLOAT, FLOAT, OUT_1D))
 def _command_values(mean, variance, lambda_E, lambda_R, out):
     """Eq. (9)-(11) and :func:`~wam_mic.gains.lqr_gains_diagonal` for one query, into ``out``
     (27,): ``K_P`` (9, row-major), ``K_V`` (9), ``energy`` (3), ``variance`` (6).

@@ -206,12 +206,12 @@ def simulate_wam(
     # A shaper that only measures changes no command: measured from the log after the loop.
     meter = shaper if isinstance(shaper, GainShaper) and not shaper.active else None
     shaping = shaper if meter is None else None
-    # The controller's overflow guard held once around all ticks (see torques_quiet): a
-    # policy's or the controller's overflow on absurd numbers is caught, not warned.
+    # One overflow guard held around all ticks: a policy's overflow on absurd numbers is
+    # caught (the controller then falls back), not warned at every tick.
     # The per-tick methods bound once: no attribute lookups in the loop.
     joint_positions, joint_velocities = scene.joint_positions, scene.joint_velocities
     set_hand, set_torques, arm_state = scene.set_hand, scene.set_torques, robot.state
-    torques, step = controller.torques_quiet, mujoco.mj_step
+    torques, step = controller.torques, mujoco.mj_step
     with np.errstate(over="ignore", invalid="ignore"):
         for n in range(n_ticks):
             q = joint_positions(data)
