@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple, Protocol
 
@@ -208,7 +209,8 @@ class ImpedanceController:
         try:
             status = _control_law(*arrays, *constants)
         except TypeError:  # not float64 arrays (lists, integers): converted, then the law
-            status = _control_law(*(np.asarray(a, dtype=float) for a in arrays), *constants)
+            law: Callable[..., int] = _control_law  # a list's length is not typed
+            status = law(*[np.asarray(a, dtype=float) for a in arrays], *constants)
         if status == _FALLBACK:
             return self._fallback(state)
         return ControlOutput(out[:7], out[7:10], out[10:], status == _SATURATED, False)
