@@ -379,7 +379,8 @@ def _control_law(
         return _FALLBACK
     A = np.empty((7, 6))
     for c in range(6):
-        A[:, c] = J[c]
+        for k in range(7):
+            A[k, c] = J[c, k]
         _solve_lower(L, A[:, c])
     S = np.empty((6, 6))
     for i in range(6):
@@ -406,7 +407,8 @@ def _control_law(
     # a + payload, g.
     tau = out[:7]
     wrench = out[10:]
-    wrench[:] = a
+    for i in range(6):
+        wrench[i] = a[i]
     if unit_mass:
         for i in range(6):
             wrench[i] -= Jdot_qd[i]
@@ -420,7 +422,9 @@ def _control_law(
         wrench[i] += constants[6 + i]
     # N^T tau_0 = tau_0 - J^T Jbar^T tau_0, Jbar^T tau_0 = Lambda (M^-1 J^T)^T tau_0, with
     # (M^-1 J^T)^T tau_0 = A^T (L^-1 tau_0).
-    y = tau_0.copy()
+    y = np.empty(7)
+    for k in range(7):
+        y[k] = tau_0[k]
     _solve_lower(L, y)
     z = np.empty(6)
     for i in range(6):
@@ -432,7 +436,8 @@ def _control_law(
     for k in range(7):
         for i in range(6):
             tau[k] += J[i, k] * (wrench[i] - z[i])
-    out[7:10] = a[:3]
+    for i in range(3):
+        out[7 + i] = a[i]  # u
 
     within = True
     for k in range(7):
