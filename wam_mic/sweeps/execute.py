@@ -355,10 +355,10 @@ def _failed(task: Task, exc: BaseException) -> Outcome:
     return Outcome(task.hash, "error", 0.0, None, message)
 
 
-PRELOAD = ("wam_mic.sweeps.worker", "wam_mic.experiments.run")
+PRELOAD = ("wam_mic.sweeps.worker", "wam_mic.experiments.run", "wam_mic.control.impedance")
 """What the forkserver imports once, before it forks any worker: the run's Python layers
-(NumPy, SciPy, the policies), none of MuJoCo, Pinocchio or OpenGL, which a worker imports
-itself when its scenario needs them."""
+(NumPy, SciPy, the policies, the controller) with their compiled kernels loaded, none of
+MuJoCo, Pinocchio or OpenGL, which a worker imports itself when its scenario needs them."""
 
 
 def pool_context() -> multiprocessing.context.BaseContext:
