@@ -46,7 +46,7 @@ class UncertaintyAwareParameters:
     a query, which keeps ``K_P`` and ``K_V`` within 1 % of the exact GP's at the
     demonstrated samples and the probe points (within 1e-4 on the transport data) and
     returns exactly the far-field prior. At T = 801 a ``"low_rank"`` policy query is about
-    6x faster than an exact one, at T = 4005 about 45x (``python -m
+    15x faster than an exact one, at T = 4005 about 120x (``python -m
     wam_mic.experiments.benchmark``)."""
 
     def __post_init__(self) -> None:

@@ -152,8 +152,9 @@ class OperationalSpace(NamedTuple):
 def operational_space(J: np.ndarray, M: np.ndarray, damping: float = 0.0) -> OperationalSpace:
     """Operational-space inertia ``Lambda = (J M^-1 J^T + damping I)^-1`` and ``M^-1 J^T``.
 
-    The one computation of ``Lambda`` in wam_mic: the controller calls it every tick with its
-    ``singular_damping``, :meth:`WamModel.operational_space_inertia` with no damping.
+    :meth:`WamModel.operational_space_inertia` calls it with no damping; the impedance
+    controller computes the same factorisations inside its compiled law (tested against the
+    textbook formulas, as this function is).
 
     Two Cholesky factorisations, no explicit inverse of ``M``: ``M = L L^T``, ``A = L^-1 J^T``
     (so ``J M^-1 J^T = A^T A``), ``A^T A + damping I = U^T U``, ``Lambda = U^-1 U^-T`` and
