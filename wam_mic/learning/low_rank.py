@@ -38,7 +38,7 @@ import numpy as np
 import scipy.linalg
 from threadpoolctl import threadpool_limits
 
-from wam_mic._jit import FLOAT, IN_1D, IN_2D_C, NONE, OUT_1D, OUT_2D, kernel
+from wam_mic._jit import FLOAT, IN_2D_C, NONE, OUT_1D, OUT_2D, kernel
 
 CUTOFF = 6.0
 """Radius beyond which an inducing input is dropped from a query, in length scales:
@@ -171,12 +171,9 @@ class LowRankPosterior:
         self, x: np.ndarray, length_scale: float, signal_variance: float
     ) -> tuple[np.ndarray, float]:
         """Residual mean (D_out,) and latent variance at one query x (D_in,): the numbers of
-        :meth:`predict`, bit for bit (the same compiled query)."""
-        mean = np.empty(self.weights.shape[1])
-        variance = _predict_one(
-            self.Z, self.L_mm, self.weights, self.M, x, length_scale, signal_variance, mean
-        )
-        return mean, variance
+        :meth:`predict`, bit for bit (the same compiled kernel, on one row)."""
+        mean, variance = self.predict(x.reshape(1, -1), length_scale, signal_variance)
+        return mean[0], float(variance[0])
 
 
 @kernel(reassociate=True)
@@ -226,13 +223,6 @@ def _query(Z, L_mm, weights, M, x, length_scale, signal_variance, phi, mean):
             below += M[i, j] * phi[j]
         quadratic += phi[i] * (M[i, i] * phi[i] + 2.0 * below)
     return signal_variance - quadratic
-
-
-@kernel(FLOAT(IN_2D_C, IN_2D_C, IN_2D_C, IN_2D_C, IN_1D, FLOAT, FLOAT, OUT_1D), reassociate=True)
-def _predict_one(Z, L_mm, weights, M, x, length_scale, signal_variance, mean):
-    """:func:`_query` with its scratch allocated."""
-    phi = np.empty(Z.shape[0])
-    return _query(Z, L_mm, weights, M, x, length_scale, signal_variance, phi, mean)
 
 
 @kernel(
