@@ -67,11 +67,12 @@ class ImpedanceCommand:
 def impedance_force(K_P, K_V, x_des, xd_des, x, xd) -> np.ndarray:
     """The impedance law of Eq. (2), ``F = K_P (x_des - x) + K_V (xd_des - xd)``.
 
-    The one place it is written: :meth:`ImpedanceCommand.force`, the WAM's controller and the
-    unit mass call it. Plain float arrays, unchecked: ``K_P`` [N/m] and ``K_V`` [N s/m] of shape
-    (3, 3), the rest (3,) [m], [m/s], give (3,) [N] (per unit mass [m/s^2]); any of them with
-    leading batch axes broadcast. One command costs two ``A.dot(b)``, the cheapest NumPy call
-    at this size (the controller's and the unit mass's 1 kHz step).
+    :meth:`ImpedanceCommand.force` and the unit mass call it; the WAM's controller writes it
+    again inside its compiled law (:mod:`wam_mic.control.impedance`), whose test compares
+    against this one through ``command.force``. Plain float arrays, unchecked: ``K_P`` [N/m]
+    and ``K_V`` [N s/m] of shape (3, 3), the rest (3,) [m], [m/s], give (3,) [N] (per unit
+    mass [m/s^2]); any of them with leading batch axes broadcast. One command costs two
+    ``A.dot(b)``, the cheapest NumPy call at this size (the unit mass's 1 kHz step).
     """
     e, ed = x_des - x, xd_des - xd
     if K_P.ndim == 2 and e.ndim == 1:
