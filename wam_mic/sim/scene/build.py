@@ -18,7 +18,7 @@ from wam_mic.sim.scene.human import (
     RigSpec,
     add_human,
     human_description_dir,
-    load_human,
+    human_layout,
 )
 from wam_mic.sim.scene.props import (
     BAG,
@@ -265,7 +265,7 @@ def build_scene(config: SceneConfig | None = None) -> Scene:
 
     add_table(root, config)
     add_bag(root, config)
-    human = load_human(human_description_dir())
+    human = human_layout(human_description_dir())
     hand = add_hand(root, human)
     rig_spec = add_human(root, human) if config.human else None
 

@@ -2,7 +2,8 @@
 
 The body is example-robot-data's ``human_description`` (BSD-2-Clause, "original work by Gepetto
 Team members", per its README.md). MuJoCo's compiler reads its URDF and STL meshes
-(:class:`HumanModel`); the scene takes from it four rigid groups of meshes, each a mocap body
+(:class:`HumanModel`), once per process, into the placements the scene needs
+(:class:`HumanLayout`); the scene takes from it four rigid groups of meshes, each a mocap body
 with no mass and no contacts (:func:`add_human`), which :class:`HumanRig` moves with the hand.
 The hand itself is a prop (:func:`wam_mic.sim.scene.props.add_hand`): it holds the bag.
 
@@ -221,13 +222,6 @@ class HumanModel:
         return -lowest
 
 
-@functools.cache
-def load_human(human_dir: Path) -> HumanModel:
-    """The :class:`HumanModel` of ``human_dir``, compiled once per process (~45 ms) and only
-    read after that."""
-    return HumanModel(human_dir)
-
-
 @dataclass(frozen=True)
 class RigSpec:
     """The human's geometry in its ISB frame [m], as :class:`HumanRig` needs it."""
@@ -240,6 +234,45 @@ class RigSpec:
     """Shoulder-to-elbow length [m]."""
     forearm: float
     """Elbow-to-grip length [m]: the forearm and :data:`GRIP`."""
+
+
+@dataclass(frozen=True, eq=False)
+class HumanLayout:
+    """What the scene takes from the human model: its mesh visuals, placed, and its geometry.
+
+    Measured from a :class:`HumanModel`, which is then released: the compiled meshes, ~46 MB
+    resident, are not needed once their placement is known (the scene compiles the same STL
+    files again).
+    """
+
+    hand: tuple[Visual, ...]
+    """The right hand's visuals, in the frame of the link ``right_hand``."""
+    parts: dict[str, tuple[tuple[str, tuple[Visual, ...]], ...]]
+    """Mocap body (a key of ``_PARTS``) -> ``(link, visuals)`` of each link it carries, the
+    visuals placed in the body's frame."""
+    rig: RigSpec
+    """The geometry :class:`HumanRig` poses the body with."""
+
+
+@functools.cache
+def human_layout(human_dir: Path) -> HumanLayout:
+    """The :class:`HumanLayout` of ``human_dir``, measured once per process (~45 ms, one
+    compile of the URDF) and only read after that.
+
+    Raises:
+        InputError: see :class:`HumanModel`.
+    """
+    human = HumanModel(human_dir)
+    parts = {
+        body: tuple((member, human.visuals(member, frame)) for member in members)
+        for body, (frame, members) in _PARTS.items()
+    }
+    shoulder = human.position("right_upperarm")
+    elbow = human.position("right_lowerarm")
+    upper_arm = math.dist(shoulder, elbow)
+    forearm = math.dist(elbow, human.position("right_hand"))
+    rig = RigSpec(human.depth_below_root("right_foot"), shoulder, upper_arm, forearm + GRIP)
+    return HumanLayout(human.visuals("right_hand", frame="right_hand"), parts, rig)
 
 
 def add_mesh_geoms(
@@ -270,7 +303,7 @@ def add_mesh_geoms(
         )
 
 
-def add_human(root: mjcf.RootElement, human: HumanModel) -> RigSpec:
+def add_human(root: mjcf.RootElement, human: HumanLayout) -> RigSpec:
     """The posed human body, as four visual-only mocap bodies; returns its geometry.
 
     Its STL files are in neither mm nor m: each URDF visual carries its own scale (~0.006, per
@@ -287,21 +320,20 @@ def add_human(root: mjcf.RootElement, human: HumanModel) -> RigSpec:
     ):
         root.asset.add("material", name=name, rgba=rgba)
 
-    # Stand the soles on the floor: the lowest vertex of a foot, in the pelvis frame.
-    pelvis_height = human.depth_below_root("right_foot")
+    # The soles stand on the floor: the pelvis is the depth of a foot's lowest vertex above it.
     upright = world_quat(R_WORLD_HUMAN)
-    for body_name, (frame, members) in _PARTS.items():
+    for body_name, members in human.parts.items():
         body = root.worldbody.add(
-            "body", name=body_name, mocap=True, pos=[1.3, 0.0, pelvis_height], quat=upright
+            "body",
+            name=body_name,
+            mocap=True,
+            pos=[1.3, 0.0, human.rig.pelvis_height],
+            quat=upright,
         )
-        for member in members:
+        for member, visuals in members:
             material = _MATERIALS.get(member, "clothes")
-            add_mesh_geoms(root, body, human.visuals(member, frame), (0.0, 0.0, 0.0), material)
-
-    shoulder = human.position("right_upperarm")
-    upper_arm = math.dist(shoulder, human.position("right_lowerarm"))
-    forearm = math.dist(human.position("right_lowerarm"), human.position("right_hand"))
-    return RigSpec(pelvis_height, shoulder, upper_arm, forearm + GRIP)
+            add_mesh_geoms(root, body, visuals, (0.0, 0.0, 0.0), material)
+    return human.rig
 
 
 def world_quat(rotation: np.ndarray) -> np.ndarray:

@@ -6,7 +6,13 @@ import numpy as np
 from dm_control import mjcf
 
 from wam_mic.sim.scene.config import SceneConfig
-from wam_mic.sim.scene.human import GRIP, R_WORLD_HUMAN, HumanModel, add_mesh_geoms, world_quat
+from wam_mic.sim.scene.human import (
+    GRIP,
+    R_WORLD_HUMAN,
+    HumanLayout,
+    add_mesh_geoms,
+    world_quat,
+)
 
 BAG = "bag"
 """Name of the bag's body and of its free joint."""
@@ -187,7 +193,7 @@ def add_bag(root: mjcf.RootElement, config: SceneConfig) -> None:
             )
 
 
-def add_hand(root: mjcf.RootElement, human: HumanModel) -> mjcf.Element:
+def add_hand(root: mjcf.RootElement, human: HumanLayout) -> mjcf.Element:
     """The human's right hand: a mocap body whose origin is the grip point.
 
     Its mesh (visual only: a kinematic hand pushing the robot would do so with unbounded force)
@@ -198,8 +204,7 @@ def add_hand(root: mjcf.RootElement, human: HumanModel) -> mjcf.Element:
     )
     hand.add("site", name="hand_grip", size=[0.012], rgba=[0.0, 0.8, 1.0, 1.0], group=4)
     skin = root.asset.add("material", name="skin", rgba=[0.87, 0.7, 0.58, 1.0])
-    visuals = human.visuals("right_hand", frame="right_hand")
-    add_mesh_geoms(root, hand, visuals, (0.0, GRIP, 0.0), skin)
+    add_mesh_geoms(root, hand, human.hand, (0.0, GRIP, 0.0), skin)
     return hand
 
 
