@@ -591,3 +591,34 @@ def test_the_injected_energy_is_recorded_as_its_running_integral(wam):
     injected = np.cumsum(np.clip(result.injected_power, 0.0, None)) * dt
     np.testing.assert_allclose(values.reshape(-1), injected[ticks], rtol=1e-12, atol=1e-15)
     assert injected[-1] == pytest.approx(result.summary["passivity"]["injected_energy_J_per_kg"])
+
+
+def test_a_headless_wam_mic_process_loads_no_gl_backend_and_still_renders():
+    """The console script's setup (sim.gl.no_backend_at_import) on a machine without a
+    display: dm_control chooses no renderer, and the video's own EGL context renders the
+    scene."""
+    code = "\n".join(
+        [
+            "import sys",
+            "from wam_mic.sim import gl",
+            "assert gl.no_backend_at_import()",
+            "import mujoco",
+            "import dm_control._render as render",
+            "from wam_mic.review.video import _Offscreen",
+            "from wam_mic.sim.scene import build_scene",
+            "assert render.BACKEND == 'off', render.BACKEND",
+            "scene = build_scene()",
+            "data = mujoco.MjData(scene.model)",
+            "scene.reset(data)",
+            "with _Offscreen(scene.model, 'side', 160, 120, shadows=False) as camera:",
+            "    frame = camera(data)",
+            "assert frame.shape == (120, 160, 3) and frame.std() > 10.0, frame.std()",
+        ]
+    )
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY")}
+    env.pop("WAYLAND_DISPLAY", None)
+    env.pop("PYOPENGL_PLATFORM", None)
+    done = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=False
+    )
+    assert done.returncode == 0, done.stderr

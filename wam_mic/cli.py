@@ -292,7 +292,14 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def entry_point() -> None:
-    """The console script: exit with :func:`main`'s code."""
+    """The console script: exit with :func:`main`'s code.
+
+    A process of its own: on a headless machine it loads no OpenGL backend it does not use
+    (:func:`wam_mic.sim.gl.no_backend_at_import`; ~54 MB resident).
+    """
+    from wam_mic.sim import gl
+
+    gl.no_backend_at_import()
     try:
         code = main()
         sys.stdout.flush()

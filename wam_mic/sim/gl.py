@@ -15,3 +15,23 @@ def use_egl() -> bool:
     return sys.platform.startswith("linux") and not (
         os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
     )
+
+
+def no_backend_at_import() -> bool:
+    """For a process that renders only through :mod:`wam_mic.review.video` (the ``wam-mic``
+    command): on a headless machine, with ``MUJOCO_GL`` unset and neither MuJoCo nor
+    dm_control imported yet, set ``MUJOCO_GL=disable``; return whether it was set.
+
+    Neither library then loads an OpenGL backend at import. dm_control's EGL backend, which
+    :mod:`wam_mic.sim.scene` would otherwise choose, opens an EGL display and Mesa's driver at
+    import: ~54 MB resident in every run, most of which renders nothing. A video still renders:
+    :mod:`wam_mic.review.video` opens its own EGL context (:func:`use_egl` is true on such a
+    machine whatever ``MUJOCO_GL`` says). What the process cannot do is render through
+    ``mujoco.Renderer`` or ``dm_control.mujoco.Physics.render``, which ``wam_mic`` never calls.
+    """
+    if "MUJOCO_GL" in os.environ or not use_egl():
+        return False
+    if "mujoco" in sys.modules or "dm_control" in sys.modules:
+        return False
+    os.environ["MUJOCO_GL"] = "disable"
+    return True
