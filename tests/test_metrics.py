@@ -1,5 +1,7 @@
 """Summary metrics against signals whose answers are known by construction."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -26,7 +28,7 @@ def _log(x: np.ndarray, saturated=None) -> TickLog:
         time=np.arange(n) * DT,
         hand=zeros,
         x=x,
-        xd=np.gradient(x, DT, axis=0),
+        xd=np.gradient(x, DT, axis=0) if n > 1 else np.zeros_like(x),
         command=command,
         u=zeros,
         f_ext=zeros,
@@ -88,3 +90,21 @@ def test_status_names_every_reason():
         "MuJoCo warning mjWARN_BADQACC x3",
     ]
     assert metrics.status({"limits": {"min_joint_margin_rad": [0.1]}}) == ("ok", [])
+
+
+@pytest.mark.parametrize("n", [1, 2, 7, 64, 65])
+def test_ee_peaks_by_blocks_equal_numpy_over_the_whole_run(n):
+    """Blocks of 8 ticks with one tick of overlap: the same peaks, bit for bit, as NumPy's
+    gradient and norm over the whole run, with uneven tick spacing and a NaN."""
+    rng = np.random.default_rng(n)
+    time = np.cumsum(rng.uniform(0.5e-3, 1.5e-3, n))
+    xd = rng.normal(size=(n, 3))
+    log = dataclasses.replace(_log(np.zeros((n, 3))), time=time, xd=xd)
+    peaks = metrics.ee_peaks(log, block=8)
+    acceleration = np.gradient(xd, time, axis=0) if n > 1 else np.zeros((1, 3))
+    assert peaks["peak_ee_speed_mps"] == np.linalg.norm(xd, axis=1).max()
+    assert peaks["peak_ee_acceleration_mps2"] == np.linalg.norm(acceleration, axis=1).max()
+    if n > 2:
+        xd[n // 2, 1] = np.nan
+        nan = metrics.ee_peaks(dataclasses.replace(log, xd=xd), block=8)
+        assert np.isnan(nan["peak_ee_speed_mps"]) and np.isnan(nan["peak_ee_acceleration_mps2"])

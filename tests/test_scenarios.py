@@ -19,6 +19,9 @@ def test_transport_on_the_wam_tracks_within_1cm_and_respects_torque_limits(scena
     assert np.all(np.abs(log.tau) <= log.tau_max)
     assert not np.any(log.saturated)
     assert np.all(np.isfinite(log.q)) and np.all(np.isfinite(log.tau))
+    torques = result.summary["torques"]
+    assert torques["max_abs_Nm"] == np.max(np.abs(log.tau), axis=0).tolist()
+    assert torques["saturated_fraction"] == 0.0
 
 
 def test_stiffness_peaks_along_x3_in_the_lift_and_x2_in_the_carry(scenario_run):

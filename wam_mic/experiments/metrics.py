@@ -156,12 +156,33 @@ def limits(log: TickLog, q_min: np.ndarray, q_max: np.ndarray) -> dict:
     }
 
 
-def ee_peaks(log: TickLog) -> dict:
-    """Peak EE speed [m/s] and acceleration [m/s^2] over the run."""
-    acceleration = np.gradient(log.xd, log.time, axis=0) if len(log) > 1 else np.zeros((1, 3))
+BLOCK = 1 << 16
+"""Ticks per block of the metrics that reduce an (N, 3) series block by block: their
+temporaries stay ~10 MB, not several (N, 3) arrays (~60 MB at 600k ticks, at the end of a run
+whose log is already in memory)."""
+
+
+def ee_peaks(log: TickLog, *, block: int = BLOCK) -> dict:
+    """Peak EE speed [m/s] and acceleration [m/s^2] over the run.
+
+    The acceleration is ``np.gradient(log.xd, log.time, axis=0)`` (second-order central
+    differences inside, first-order at both ends), evaluated ``block`` ticks at a time with one
+    tick of overlap each side: the same formula on the same three samples, so the same values.
+    """
+    n = len(log)
+    speeds, accelerations = [], [0.0] if n == 1 else []
+    for start in range(0, n, block):
+        stop = min(start + block, n)
+        speeds.append(np.linalg.norm(log.xd[start:stop], axis=1).max())
+        if n > 1:
+            lo, hi = max(start - 1, 0), min(stop + 1, n)
+            gradient = np.gradient(log.xd[lo:hi], log.time[lo:hi], axis=0)
+            inner = gradient[start - lo : start - lo + stop - start]
+            accelerations.append(np.linalg.norm(inner, axis=1).max())
+    # np.max, not max(): a NaN anywhere is the peak, as in one reduction over the whole run.
     return {
-        "peak_ee_speed_mps": float(np.linalg.norm(log.xd, axis=1).max()),
-        "peak_ee_acceleration_mps2": float(np.linalg.norm(acceleration, axis=1).max()),
+        "peak_ee_speed_mps": float(np.max(speeds)),
+        "peak_ee_acceleration_mps2": float(np.max(accelerations)),
     }
 
 

@@ -386,7 +386,8 @@ def _summary(scenario, seed, log, reference, probes, pulses, wall_time, unpertur
         "torques": None
         if log.tau is None
         else {
-            "max_abs_Nm": [float(v) for v in np.max(np.abs(log.tau), axis=0)],
+            # max |tau| = max(max tau, -min tau), exactly: no (N, 7) temporary.
+            "max_abs_Nm": [float(v) for v in np.maximum(log.tau.max(0), -log.tau.min(0))],
             "limit_Nm": [float(v) for v in log.tau_max],
             "saturated_fraction": float(np.mean(log.saturated)),
         },
