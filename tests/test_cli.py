@@ -82,3 +82,35 @@ def test_the_console_script_prints_no_traceback_on_bad_input(tmp_path):
     assert process.returncode == 2
     assert "no such scenario file" in process.stderr and "Traceback" not in process.stderr
     assert len(process.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
+def test_the_console_script_returns_freed_arrays_to_the_system():
+    """After a large array is freed, glibc heaps later arrays up to its size and keeps them
+    resident when freed; with the console script's threshold they are returned."""
+    code = "\n".join(
+        [
+            "import sys",
+            "import numpy as np",
+            "def rss():",
+            "    with open('/proc/self/status') as f:",
+            "        return next(int(l.split()[1]) for l in f if l.startswith('VmRSS')) / 1024",
+            "if sys.argv[1] == 'fixed':",
+            "    from wam_mic.cli import _return_freed_arrays",
+            "    assert _return_freed_arrays()",
+            "a = np.ones(4_000_000); del a",  # 32 MB, mapped, freed: glibc raises its threshold
+            "before = rss()",
+            "b = np.ones(2_000_000); del b",  # 16 MB: heaped (and kept) unless fixed
+            "print(rss() - before)",
+        ]
+    )
+    grown = {
+        mode: float(
+            subprocess.run(
+                [sys.executable, "-c", code, mode], capture_output=True, text=True, check=True
+            ).stdout
+        )
+        for mode in ("default", "fixed")
+    }
+    assert grown["default"] > 12.0, grown  # the premise: glibc's dynamic threshold kept it
+    assert grown["fixed"] < 2.0, grown

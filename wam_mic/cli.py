@@ -291,15 +291,40 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGTERM, previous)
 
 
+M_MMAP_THRESHOLD = -3
+"""glibc's ``mallopt`` parameter: allocations at least this large are mapped, not heaped."""
+
+
+def _return_freed_arrays(threshold: int = 128 * 1024) -> bool:
+    """Fix glibc's mmap threshold at ``threshold`` bytes [B]; return whether it was set.
+
+    glibc raises the threshold to the size of each mapped block it frees (up to 32 MiB), so
+    after the first large temporary, NumPy's later arrays of up to that size come from the
+    heap, and when freed stay resident: at the end of a 10-minute run, ~25 MB of temporaries
+    (the hand's interpolation, the metrics) that the recording never reuses. Fixed, every
+    array above 128 KiB is mapped on its own and returned when freed. Nothing happens on a
+    C library without ``mallopt``.
+    """
+    import ctypes
+
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):
+        return False
+    return bool(mallopt(M_MMAP_THRESHOLD, threshold))
+
+
 def entry_point() -> None:
     """The console script: exit with :func:`main`'s code.
 
     A process of its own: on a headless machine it loads no OpenGL backend it does not use
-    (:func:`wam_mic.sim.gl.no_backend_at_import`; ~54 MB resident).
+    (:func:`wam_mic.sim.gl.no_backend_at_import`; ~54 MB resident), and freed arrays go back
+    to the system (:func:`_return_freed_arrays`; ~25 MB at the end of a 10-minute run).
     """
     from wam_mic.sim import gl
 
     gl.no_backend_at_import()
+    _return_freed_arrays()
     try:
         code = main()
         sys.stdout.flush()
