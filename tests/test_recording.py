@@ -595,24 +595,28 @@ def test_the_injected_energy_is_recorded_as_its_running_integral(wam):
 
 def test_a_headless_wam_mic_process_loads_no_gl_backend_and_still_renders():
     """The console script's setup (sim.gl.no_backend_at_import) on a machine without a
-    display: dm_control chooses no renderer, and the video's own EGL context renders the
-    scene."""
+    display: dm_control chooses no renderer, and the video's own EGL context renders (a red
+    box, seen by a named camera, as the video's cameras are)."""
+    scene = (
+        "<mujoco><worldbody><light pos='0 0 2'/>"
+        "<camera name='side' pos='0 -1 0' xyaxes='1 0 0 0 0 1'/>"
+        "<geom type='box' size='.25 .25 .25' rgba='1 0 0 1'/></worldbody></mujoco>"
+    )
     code = "\n".join(
         [
-            "import sys",
             "from wam_mic.sim import gl",
             "assert gl.no_backend_at_import()",
             "import mujoco",
             "import dm_control._render as render",
             "from wam_mic.review.video import _Offscreen",
-            "from wam_mic.sim.scene import build_scene",
             "assert render.BACKEND == 'off', render.BACKEND",
-            "scene = build_scene()",
-            "data = mujoco.MjData(scene.model)",
-            "scene.reset(data)",
-            "with _Offscreen(scene.model, 'side', 160, 120, shadows=False) as camera:",
-            "    frame = camera(data)",
-            "assert frame.shape == (120, 160, 3) and frame.std() > 10.0, frame.std()",
+            f"model = mujoco.MjModel.from_xml_string({scene!r})",
+            "data = mujoco.MjData(model)",
+            "mujoco.mj_forward(model, data)",
+            "with _Offscreen(model, 'side', 64, 48, shadows=False) as camera:",
+            "    frame = camera(data).astype(int)",
+            "red = (frame[..., 0] > 100) & (frame[..., 1] < 60) & (frame[..., 2] < 60)",
+            "assert frame.shape == (48, 64, 3) and 300 < red.sum() < 64 * 48, red.sum()",
         ]
     )
     env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY")}
