@@ -300,10 +300,10 @@ def _return_freed_arrays(threshold: int = 128 * 1024) -> bool:
 
     glibc raises the threshold to the size of each mapped block it frees (up to 32 MiB), so
     after the first large temporary, NumPy's later arrays of up to that size come from the
-    heap, and when freed stay resident: at the end of a 10-minute run, ~25 MB of temporaries
-    (the hand's interpolation, the metrics) that the recording never reuses. Fixed, every
-    array above 128 KiB is mapped on its own and returned when freed. Nothing happens on a
-    C library without ``mallopt``.
+    heap and stay resident when freed: the temporaries of the summary and of the recording's
+    sample selection, ~27 MB at the peak of a 10-minute run (891,776 KiB against 919,408).
+    Fixed, every array above 128 KiB is mapped on its own and returned when freed. Nothing
+    happens on a C library without ``mallopt``.
     """
     import ctypes
 
@@ -319,7 +319,7 @@ def entry_point() -> None:
 
     A process of its own: on a headless machine it loads no OpenGL backend it does not use
     (:func:`wam_mic.sim.gl.no_backend_at_import`; ~54 MB resident), and freed arrays go back
-    to the system (:func:`_return_freed_arrays`; ~25 MB at the end of a 10-minute run).
+    to the system (:func:`_return_freed_arrays`; ~27 MB at the peak of a 10-minute run).
     """
     from wam_mic.sim import gl
 

@@ -2,8 +2,8 @@
 
 The body is example-robot-data's ``human_description`` (BSD-2-Clause, "original work by Gepetto
 Team members", per its README.md). MuJoCo's compiler reads its URDF and STL meshes
-(:class:`HumanModel`), once per process, into the placements the scene needs
-(:class:`HumanLayout`); the scene takes from it four rigid groups of meshes, each a mocap body
+(:class:`HumanModel`), once per process, and :func:`human_layout` keeps only what the scene
+needs from it (:class:`HumanLayout`): four rigid groups of placed meshes, each a mocap body
 with no mass and no contacts (:func:`add_human`), which :class:`HumanRig` moves with the hand.
 The hand itself is a prop (:func:`wam_mic.sim.scene.props.add_hand`): it holds the bag.
 
