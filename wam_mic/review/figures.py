@@ -25,7 +25,6 @@ Figures are built on :class:`matplotlib.figure.Figure` with the Agg canvas, neve
 
 from __future__ import annotations
 
-import dataclasses
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -37,7 +36,6 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse
 
 from wam_mic.errors import InputError
-from wam_mic.policy.command import ImpedanceCommand
 from wam_mic.review.entities import AXIS_COLORS
 from wam_mic.sim.log import TickLog
 
@@ -73,17 +71,7 @@ def _thinned(log: TickLog) -> TickLog:
     """``log`` itself, or every k-th tick of it (views, no copy) when it is longer than
     :data:`MAX_POINTS`."""
     step = -(-len(log) // MAX_POINTS)
-    if step == 1:
-        return log
-    arrays = {}
-    for f in dataclasses.fields(log):
-        value = getattr(log, f.name)
-        if isinstance(value, np.ndarray) and value.shape[:1] == (len(log),):
-            value = value[::step]
-        elif isinstance(value, ImpedanceCommand):
-            value = value[::step]
-        arrays[f.name] = value
-    return TickLog(**arrays)
+    return log if step == 1 else log[::step]
 
 
 def _time(log) -> np.ndarray:

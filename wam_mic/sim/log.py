@@ -54,3 +54,28 @@ class TickLog:
 
     def __len__(self) -> int:
         return len(self.time)
+
+    def __getitem__(self, index: slice) -> TickLog:
+        """The ticks ``index`` (a slice: views, no copy) of the log; ``tau_max`` and
+        ``mujoco_warnings``, which are the run's, as they are."""
+
+        def ticks(value: np.ndarray | None) -> np.ndarray | None:
+            return None if value is None else value[index]
+
+        return TickLog(
+            time=self.time[index],
+            hand=self.hand[index],
+            x=self.x[index],
+            xd=self.xd[index],
+            command=self.command[index],
+            u=self.u[index],
+            f_ext=self.f_ext[index],
+            q=ticks(self.q),
+            qd=ticks(self.qd),
+            tau=ticks(self.tau),
+            tau_max=self.tau_max,
+            saturated=ticks(self.saturated),
+            bag_pose=ticks(self.bag_pose),
+            fallback=ticks(self.fallback),
+            mujoco_warnings=self.mujoco_warnings,
+        )
