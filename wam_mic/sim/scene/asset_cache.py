@@ -9,9 +9,9 @@ worker, which builds a scene per run, keeps it on. Measured on this 2-core machi
 =============================================  ==========  ===========
 ``build_scene()``                              cache on    cache off
 =============================================  ==========  ===========
-resident memory the first build adds           147 MB      102 MB
-wall time of the first build                   0.25 s      0.25 s
-wall time of each further build                0.08 s      0.14 s
+resident memory the first build adds           107 MiB     58 MiB
+wall time of the first build                   0.25 s      0.23 s
+wall time of each further build                0.07 s      0.14 s
 =============================================  ==========  ===========
 
 The difference in memory is the cache's copy of the meshes (~50 MB, ``mj_getCacheSize``: the
