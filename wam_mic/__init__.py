@@ -11,9 +11,9 @@ maths, does not load NumPy's compiled kernels, SciPy and numba for it.
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
+from wam_mic._lazy import lazy_exports
 from wam_mic.errors import InputError, NotFittedError, NotSPDError, WamMicError
 
 if TYPE_CHECKING:
@@ -61,17 +61,4 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    """``wam_mic.GaussianProcess`` and the other names of :data:`_LAZY`: imported from their
-    package on first use, then kept in this module's namespace."""
-    try:
-        package = _LAZY[name]
-    except KeyError:
-        raise AttributeError(f"module 'wam_mic' has no attribute {name!r}") from None
-    value = getattr(importlib.import_module(package), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *__all__})
+__getattr__, __dir__ = lazy_exports(__name__, _LAZY)

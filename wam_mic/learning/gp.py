@@ -27,17 +27,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal, cast
+from typing import TYPE_CHECKING, Literal, cast
 
 import numpy as np
 import scipy.linalg
-import scipy.optimize
 from numpy.typing import ArrayLike
 from scipy.spatial.distance import cdist
 
 from wam_mic._validate import DBL_EPS, DBL_MAX, DBL_MIN, finite_array, in_range, positive_scalar
 from wam_mic.errors import InputError, NotFittedError
 from wam_mic.learning.low_rank import LowRankPosterior
+
+if TYPE_CHECKING:
+    import scipy.optimize
 
 MeanKind = Literal["zero", "constant"]
 Method = Literal["exact", "low_rank"]
@@ -338,6 +340,8 @@ class GaussianProcess:
         names = ("length_scale", "signal_variance", "noise_variance")
         start = np.log([getattr(self, name) for name in names])
         bounds = [tuple(np.log(_BOUNDS[name])) for name in names]
+        import scipy.optimize  # only a fit that optimises loads it
+
         return scipy.optimize.minimize(
             self._neg_lml_and_grad,
             np.clip(start, [b[0] for b in bounds], [b[1] for b in bounds]),

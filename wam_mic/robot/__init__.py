@@ -6,8 +6,9 @@ the Pinocchio half (``ArmModel`` and the functions of :mod:`~wam_mic.robot.arm`)
 on first use of one of its names (PEP 562).
 """
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
+from wam_mic._lazy import lazy_exports
 from wam_mic.assets import ASSETS_ENV, wam_xml_path
 from wam_mic.robot.description import (
     PANDA,
@@ -29,16 +30,10 @@ if TYPE_CHECKING:
         task_inertia,
     )
 
-_ARM = ("ArmModel", "OperationalSpace", "RobotState", "operational_space", "task_inertia")
-
-
-def __getattr__(name: str) -> Any:
-    if name in _ARM:
-        from wam_mic.robot import arm
-
-        return getattr(arm, name)
-    raise AttributeError(f"module 'wam_mic.robot' has no attribute {name!r}")
-
+_ARM = {
+    name: "wam_mic.robot.arm"
+    for name in ("ArmModel", "OperationalSpace", "RobotState", "operational_space", "task_inertia")
+}
 
 __all__ = [
     "ASSETS_ENV",
@@ -57,3 +52,5 @@ __all__ = [
     "task_inertia",
     "wam_xml_path",
 ]
+
+__getattr__, __dir__ = lazy_exports(__name__, _ARM)

@@ -9,10 +9,10 @@ uses), ``props`` (floor, lights, cameras, pedestal, table, bag, the human's hand
 :func:`disable_asset_cache`).
 """
 
-import importlib
 import os
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
+from wam_mic._lazy import lazy_exports
 from wam_mic.sim import gl
 
 # dm_control picks its OpenGL backend once, at import, and warns when GLFW finds no display:
@@ -34,27 +34,20 @@ if TYPE_CHECKING:
     from wam_mic.sim.scene.props import BAG, HAND, TABLE_TOP
 
 _LAZY = {
-    "asset_cache_off": "asset_cache",
-    "disable_asset_cache": "asset_cache",
-    "set_asset_cache_capacity": "asset_cache",
-    "Scene": "build",
-    "arm_element": "arm",
-    "build_scene": "build",
-    "human_description_dir": "human",
-    "BAG": "props",
-    "HAND": "props",
-    "TABLE_TOP": "props",
+    "asset_cache_off": "wam_mic.sim.scene.asset_cache",
+    "disable_asset_cache": "wam_mic.sim.scene.asset_cache",
+    "set_asset_cache_capacity": "wam_mic.sim.scene.asset_cache",
+    "Scene": "wam_mic.sim.scene.build",
+    "arm_element": "wam_mic.sim.scene.arm",
+    "build_scene": "wam_mic.sim.scene.build",
+    "human_description_dir": "wam_mic.sim.scene.human",
+    "BAG": "wam_mic.sim.scene.props",
+    "HAND": "wam_mic.sim.scene.props",
+    "TABLE_TOP": "wam_mic.sim.scene.props",
 }
 """The names whose modules import MuJoCo or dm_control, each imported on first use (PEP 562),
 so that :class:`SceneConfig` (plain data, which the scenario's ``[plant]`` reads its defaults
 from) loads without them."""
-
-
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        module = importlib.import_module(f"wam_mic.sim.scene.{_LAZY[name]}")
-        return getattr(module, name)
-    raise AttributeError(f"module 'wam_mic.sim.scene' has no attribute {name!r}")
 
 
 __all__ = [
@@ -70,3 +63,5 @@ __all__ = [
     "human_description_dir",
     "set_asset_cache_capacity",
 ]
+
+__getattr__, __dir__ = lazy_exports(__name__, _LAZY)
