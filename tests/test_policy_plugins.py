@@ -98,7 +98,7 @@ def spring_force_check(summary: dict, k: float) -> None:
 def test_a_plugin_from_a_temporary_folder_runs_through_wam_mic_run(tmp_path, capsys, batch):
     scenario = plugin_scenario(tmp_path / "mine", k=40.0, batch=batch)
     out = tmp_path / "out"
-    assert main(["run", str(scenario), "--out", str(out), "--no-recording"]) == 0
+    assert main(["run", str(scenario), "--out", str(out), "--no-recording", "--no-figures"]) == 0
     summary = summary_of(out)
     assert summary["status"] == "ok", summary["status_reasons"]
     spring_force_check(summary, 40.0)
@@ -113,7 +113,19 @@ def test_a_plugin_from_a_temporary_folder_runs_through_wam_mic_run(tmp_path, cap
         tmp_path / "mine" / "plugin.py"
     )
     again = tmp_path / "again"
-    assert main(["run", str(out / "scenario.toml"), "--out", str(again), "--no-recording"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                str(out / "scenario.toml"),
+                "--out",
+                str(again),
+                "--no-recording",
+                "--no-figures",
+            ]
+        )
+        == 0
+    )
     assert summary_of(again)["tracking"] == summary["tracking"]
 
 
@@ -197,7 +209,7 @@ def test_params_the_constructor_refuses_exit_2_naming_the_entry(tmp_path, capsys
 def test_invalid_commands_fall_back_and_degrade_the_run(tmp_path, capsys, params, entry, first):
     scenario = plugin_scenario(tmp_path, entry=entry, **params)
     out = tmp_path / "out"
-    assert main(["run", str(scenario), "--out", str(out), "--no-recording"]) == 3
+    assert main(["run", str(scenario), "--out", str(out), "--no-recording", "--no-figures"]) == 3
     summary = summary_of(out)
     assert summary["status"] == "degraded"
     facts = summary["policy_plugin"]
