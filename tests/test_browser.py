@@ -132,7 +132,7 @@ def test_recording_shows_the_robot_in_chromium(wam_recording, tmp_path):
                     break
                 if time.monotonic() > deadline or viewer.process.poll() is not None:
                     break
-                time.sleep(1.0)
+                time.sleep(0.5)
         finally:
             context.close()
     assert viewer.process.poll() is not None, "the server is stopped"

@@ -320,14 +320,17 @@ def test_a_ray_address_that_answers_nothing_exits_2_with_one_line(tmp_path):
             capture_output=True,
             text=True,
             timeout=180,
-            env={**os.environ, "WAM_MIC_RAY_CONNECT_TIMEOUT": "3"},
+            env={
+                **os.environ,
+                "WAM_MIC_RAY_CONNECT_TIMEOUT": "1",
+            },  # the wait is the test's idle time
         )
     finally:
         listener.close()
     assert listener.held  # the probe, and Ray, connected
     assert done.returncode == 2, done.stderr
     assert done.stderr == (
-        f"wam-mic: error: --address {address}: no Ray cluster answered within 3 s\n"
+        f"wam-mic: error: --address {address}: no Ray cluster answered within 1 s\n"
     )
     assert not (tmp_path / "out").exists()  # Ray connects before the folder is claimed
 
