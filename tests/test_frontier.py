@@ -1,15 +1,18 @@
 """The frontier study (scenarios/sweeps/frontier.toml, wam_mic.sweeps.frontier): the sweep
 axes it is made of (several keys at once, the base scenario, the GP's demonstration), its
-table against separately run scenarios, its figure's artists, the Pareto front against a
-brute-force check, and the same numbers on Ray."""
+table against separately run scenarios, its figure's artists and the table without it
+(``--no-figures``), the Pareto front against a brute-force check, and the same numbers on
+Ray."""
 
 from __future__ import annotations
 
 import dataclasses
 import importlib.util
 import itertools
+import json
 import math
 import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -283,6 +286,24 @@ def test_the_sweep_command_writes_the_frontier_table_and_figure(reduced):
     assert len(csv) == 1 + 4 and "rms_mm" in csv[0] and "p3.force_N" in csv[0]
     markdown = (out / "frontier.md").read_text()
     assert "| GP |" in markdown and "| constant, stiff |" in markdown
+
+
+def test_no_figures_writes_the_frontier_table_and_removes_its_earlier_figure(
+    reduced, tmp_path, capsys
+):
+    _, _, swept, _ = reduced
+    listed = json.loads((swept / "sweep.json").read_text())["figures"]
+    assert {"figures/frontier.png", "figures/frontier.svg"} <= set(listed)
+    assert all((swept / name).is_file() for name in listed)
+    out = tmp_path / "out"
+    shutil.copytree(swept, out, symlinks=True)
+    path = swept.parent / "frontier_reduced.toml"
+    assert cli_main(["sweep", str(path), "--out", str(out), "--workers", "1", "--no-figures"]) == 0
+    assert "0 run, 12 done before" in capsys.readouterr().out
+    assert (out / "frontier.csv").read_text() == (swept / "frontier.csv").read_text()
+    assert (out / "frontier.md").read_text() == (swept / "frontier.md").read_text()
+    assert not (out / "figures").exists()
+    assert json.loads((out / "sweep.json").read_text())["figures"] == []
 
 
 def test_the_same_frontier_numbers_on_ray(reduced, tmp_path, monkeypatch):

@@ -1,6 +1,7 @@
 """Sweeps and their inputs: a result is reused only if every input is the same, errored
-variants run again, a sweep's size is known (and bounded) before it is expanded, and
-``--out`` is never a folder of the user's."""
+variants run again, a sweep's size is known (and bounded) before it is expanded,
+``--out`` is never a folder of the user's, and the figures an invocation does not draw again
+are removed (``--no-figures``, a stop, fewer metrics)."""
 
 from __future__ import annotations
 
@@ -197,6 +198,171 @@ def test_a_sweep_folder_is_claimed_and_a_dry_run_claims_nothing(tmp_path, capsys
     assert json.loads((empty / MANIFEST).read_text())["kind"] == "sweep"
     assert main([str(path), "--out", str(empty), "--workers", "2"]) == 0  # its own: resumed
     assert "0 run, 4 done before" in capsys.readouterr().out
+
+
+# --- the figures describe the table beside them -------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory) -> tuple[Path, Path]:
+    """The four unit-mass variants (SMALL), run once with their figures: the sweep file and
+    the output folder, which each test copies before resuming into it."""
+    folder = tmp_path_factory.mktemp("swept")
+    path = write_sweep(folder, SMALL)
+    assert main([str(path), "--out", str(folder / "out"), "--workers", "2"]) == 0
+    return path, folder / "out"
+
+
+def resumed(swept: tuple[Path, Path], tmp_path: Path) -> tuple[Path, Path]:
+    """A copy of ``swept``'s folder in ``tmp_path``: a resume into it runs nothing."""
+    path, out = swept
+    copy = tmp_path / "out"
+    shutil.copytree(out, copy, symlinks=True)
+    return path, copy
+
+
+def figure_files(out: Path) -> list[str]:
+    return sorted(f"figures/{p.name}" for p in (out / "figures").iterdir())
+
+
+def listed(out: Path) -> list[str]:
+    return sorted(json.loads((out / "sweep.json").read_text())["figures"])
+
+
+PLOTTED = [
+    "figures/gains.max_stiffness.png",
+    "figures/gains.max_stiffness.svg",
+    "figures/tracking.rms_position_m.png",
+    "figures/tracking.rms_position_m.svg",
+]
+"""SMALL's figures: its default metrics against its one numeric axis, PNG and SVG each."""
+
+
+def test_no_figures_writes_the_tables_alone_and_says_so(tmp_path, capsys):
+    path = write_sweep(tmp_path, SMALL)
+    out = tmp_path / "out"
+    assert main([str(path), "--out", str(out), "--workers", "2", "--no-figures"]) == 0
+    stdout = capsys.readouterr().out
+    assert f"wrote into {out}: results.parquet, results.csv, 0 figure(s)\n" in stdout
+    assert not (out / "figures").exists()
+    assert len(read_table(out / "results.parquet")) == 4
+    assert len((out / "results.csv").read_text().splitlines()) == 5
+    assert listed(out) == []
+
+
+def test_sweep_json_lists_the_figures_written(swept, capsys):
+    _, out = swept
+    assert figure_files(out) == listed(out) == PLOTTED
+
+
+def test_a_resume_without_figures_removes_the_earlier_ones_and_keeps_a_users(
+    swept, tmp_path, capsys
+):
+    path, out = resumed(swept, tmp_path)
+    (out / "figures" / "notes.txt").write_text("mine\n")
+    (out / "figures" / "mine.png").write_bytes(b"my own figure")  # named like a figure
+    assert main([str(path), "--out", str(out), "--workers", "1", "--no-figures"]) == 0
+    stdout = capsys.readouterr().out
+    assert "0 run, 4 done before" in stdout
+    assert "0 figure(s); removed 2 earlier figure(s) not drawn again\n" in stdout
+    assert figure_files(out) == ["figures/mine.png", "figures/notes.txt"]
+    assert (out / "figures" / "mine.png").read_bytes() == b"my own figure"
+    facts = json.loads((out / "sweep.json").read_text())
+    assert facts["figures"] == [] and "removing" not in facts
+    # figures/ goes once nothing is left in it, and a folder of only wam_mic's is still ours
+    (out / "figures" / "notes.txt").unlink()
+    (out / "figures" / "mine.png").unlink()
+    assert main([str(path), "--out", str(out), "--workers", "1"]) == 0
+    assert figure_files(out) == listed(out) == PLOTTED
+    (out / "figures" / "gains.max_stiffness.svg").unlink()  # a user removed one
+    assert main([str(path), "--out", str(out), "--workers", "1", "--no-figures"]) == 0
+    assert "removed 2 earlier figure(s)" in capsys.readouterr().out  # two figures, 3 files
+    assert not (out / "figures").exists()
+
+
+def test_an_interrupted_resume_removes_the_earlier_figures(swept, tmp_path, monkeypatch):
+    """Stopped before any run returned: the table is written again, and the figures of the
+    earlier table are gone."""
+    import wam_mic.sweeps.executor as executor
+
+    path, out = resumed(swept, tmp_path)
+
+    def stopped(*_args):
+        raise KeyboardInterrupt
+        yield  # a generator, as the pool's runner is
+
+    monkeypatch.setattr(executor, "run_local", stopped)
+    sweep = load_sweep(path)
+    report = execute(sweep, resolve(sweep, out / "runs"), out, workers=1, progress=False)
+    assert report.interrupted and report.files == (out / "results.parquet", out / "results.csv")
+    assert sorted(f"figures/{p.name}" for p in report.removed) == PLOTTED
+    assert not (out / "figures").exists() and listed(out) == []
+    assert len(read_table(out / "results.parquet")) == 4
+
+
+def test_a_resume_stopped_while_it_removes_figures_leaves_them_named(
+    swept, tmp_path, monkeypatch, capsys
+):
+    """sweep.json names the figures being removed before the first goes, and "figures"
+    only those written: stopped then, the next resume removes them."""
+    path, out = resumed(swept, tmp_path)
+    sweep = load_sweep(path)
+    variants = resolve(sweep, out / "runs")
+    unlink = Path.unlink
+
+    def stopped(self, missing_ok=False):
+        if self.parent == out / "figures":
+            raise KeyboardInterrupt
+        return unlink(self, missing_ok=missing_ok)
+
+    with monkeypatch.context() as patched:
+        patched.setattr(Path, "unlink", stopped)
+        with pytest.raises(KeyboardInterrupt):
+            execute(sweep, variants, out, workers=1, progress=False, figures=False)
+    facts = json.loads((out / "sweep.json").read_text())
+    assert facts["figures"] == [] and sorted(facts["removing"]) == PLOTTED
+    assert figure_files(out) == PLOTTED
+    assert main([str(path), "--out", str(out), "--workers", "1", "--no-figures"]) == 0
+    assert "removed 2 earlier figure(s)" in capsys.readouterr().out
+    assert not (out / "figures").exists()
+    assert "removing" not in json.loads((out / "sweep.json").read_text())
+
+
+def test_a_metric_no_longer_plotted_is_removed(swept, tmp_path, capsys):
+    path, out = resumed(swept, tmp_path)
+    fewer = tmp_path / "fewer.toml"  # the same variants, one metric plotted
+    base = path.parent / "base.toml"
+    fewer.write_text(
+        SMALL.replace(
+            'base = "base.toml"',
+            f'base = {json.dumps(str(base))}\nmetrics = ["tracking.rms_position_m.*"]',
+        )
+    )
+    assert main([str(fewer), "--out", str(out), "--workers", "1"]) == 0
+    stdout = capsys.readouterr().out
+    assert "0 run, 4 done before" in stdout
+    assert "1 figure(s); removed 1 earlier figure(s) not drawn again\n" in stdout
+    plotted = ["figures/tracking.rms_position_m.png", "figures/tracking.rms_position_m.svg"]
+    assert figure_files(out) == listed(out) == plotted
+
+
+def test_a_sweep_json_without_the_list_removes_nothing(swept, tmp_path, capsys):
+    """An earlier wam_mic's sweep.json names no figure; nor does one naming other files."""
+    path, out = resumed(swept, tmp_path)
+    facts = json.loads((out / "sweep.json").read_text())
+    del facts["figures"]
+    (out / "sweep.json").write_text(json.dumps(facts))
+    assert main([str(path), "--out", str(out), "--workers", "1", "--no-figures"]) == 0
+    assert "removed" not in capsys.readouterr().out
+    assert figure_files(out) == PLOTTED and listed(out) == []
+    # names that are not a figure's in figures/ are never removed
+    others = ["results.csv", "figures/../results.parquet", "../out/sweep.toml", "runs",
+              "figures/sub/x.png", "/etc/hostname"]  # fmt: skip
+    (out / "sweep.json").write_text(json.dumps({**facts, "figures": others, "removing": others}))
+    assert main([str(path), "--out", str(out), "--workers", "1", "--no-figures"]) == 0
+    assert "removed" not in capsys.readouterr().out
+    assert figure_files(out) == PLOTTED
+    assert (out / "results.csv").is_file() and (out / "results.parquet").is_file()
 
 
 # --- the sweep's size ---------------------------------------------------------------------

@@ -13,7 +13,9 @@ kind of folder (``"run"``, ``"sweep"``) and the files it wrote. ``--out`` may on
 
 - absent, or an empty folder;
 - a folder holding a manifest of the same kind, and no file the manifest does not list
-  (a note a user added to a run folder is never deleted with it);
+  (a note a user added to a run folder is never deleted with it); a sweep's manifest lists
+  no file, and everything in its folder is taken as the sweep's, since the folder grows
+  file by file as variants finish (:func:`owned_files`);
 - a run folder written before manifests existed: only the files a run writes
   (:data:`LEGACY_RUN_FILES`), ``summary.json`` among them; a sweep's, only
   :data:`LEGACY_SWEEP_ENTRIES` at its top, ``sweep.json`` among them.
@@ -157,7 +159,11 @@ def owned_files(folder: Path, kind: str) -> set[str] | None:
     if manifest.get("kind") != kind:
         return None
     if kind != "run":
-        return set(present)  # a sweep's folder grows file by file; it never deletes one
+        # A sweep's folder grows file by file, its manifest listing none. A sweep deletes
+        # a variant's previous review files when the variant runs again (under
+        # runs/<hash>/) and, in figures/, only those its previous sweep.json listed and
+        # it did not draw again (wam_mic.sweeps.executor): a user's file there stays.
+        return set(present)
     return {MANIFEST, *(manifest.get("files") or [])} & set(present)
 
 

@@ -72,6 +72,12 @@ def configure(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
         "--recordings", action="store_true", help="also write each run's figures and recording.rrd"
     )
     parser.add_argument(
+        "--no-figures",
+        action="store_true",
+        help="skip the sweep's figures/ (and the frontier study's figure): the tables only, "
+        "an earlier invocation's figures removed; independent of --recordings",
+    )
+    parser.add_argument(
         "--rate", type=float, default=100.0, help="recording samples per simulated second [Hz]"
     )
     parser.add_argument(
@@ -126,6 +132,7 @@ def run_sweep_command(args: argparse.Namespace, stops: Stops | None = None) -> i
             address=args.address,
             recordings=args.recordings,
             rate=args.rate,
+            figures=not args.no_figures,
             say=print,
             interrupts=tuple(stops),
         )
@@ -215,4 +222,7 @@ def _print_report(name: str, report: SweepReport) -> None:
     if len(report.failures) > 10:
         print(f"  ... and {len(report.failures) - 10} more (results.csv, status)")
     figures = sum(1 for p in report.files if p.suffix == ".png")
-    print(f"  wrote into {report.out_dir}: results.parquet, results.csv, {figures} figure(s)")
+    removed = len({p.stem for p in report.removed})
+    gone = f"; removed {removed} earlier figure(s) not drawn again" if removed else ""
+    wrote = f"results.parquet, results.csv, {figures} figure(s){gone}"
+    print(f"  wrote into {report.out_dir}: {wrote}")

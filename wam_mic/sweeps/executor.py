@@ -37,6 +37,15 @@ its recorded inputs differ from the files now (saying which: :func:`input_change
 variant that fails gets a ``summary.json`` holding ``status`` (``"bad_input"`` or
 ``"error"``) and ``error``. The results table holds the variants whose recorded inputs are
 the current ones.
+
+At the end of each call the table is written, then the figures (unless ``figures=False``
+or the sweep was stopped), then ``sweep.json``, which lists the figure files this call
+wrote (``"figures"``, relative to the folder). A figure that the previous ``sweep.json``
+listed (a name of the form :data:`FIGURE_NAME`) and this call did not write again no
+longer describes the table, and is removed (:func:`_write_report`): nothing else in
+``figures/`` is, and a ``sweep.json`` without the list removes nothing; ``figures/`` goes
+only if that leaves it empty. A call stopped while it draws its figures leaves the
+previous ``sweep.json`` in place, whose list the next call removes.
 """
 
 from __future__ import annotations
@@ -46,6 +55,7 @@ import functools
 import hashlib
 import json
 import os
+import re
 import signal
 import socket
 import sys
@@ -75,6 +85,12 @@ RAY_EXTRA = "pip install 'wam_mic[cluster]'"
 
 RETRIED = ("error", "interrupted")
 """Statuses of a finished variant that a later sweep into the same folder runs again."""
+
+FIGURE_NAME = re.compile(r"figures/[A-Za-z0-9._-]+\.(png|svg)")
+"""The form of a figure file that ``sweep.json`` lists, relative to the sweep's folder (what
+:func:`wam_mic.sweeps.figures.write_figures` and the frontier study name theirs): only a
+name of this form is ever removed, so an edited ``sweep.json`` cannot reach outside
+``figures/``."""
 
 ADDRESS_TIMEOUT_S = 5.0
 """How long :func:`check_address` waits for a Ray cluster's address to accept a
@@ -130,6 +146,9 @@ class SweepReport:
     workers: int
     files: tuple[Path, ...] = ()
     """The results table and figures written."""
+    removed: tuple[Path, ...] = ()
+    """The figure files an earlier call wrote (its ``sweep.json`` lists them) that this one
+    did not write again, so removed: they described an earlier table."""
     first_result_s: float | None = None
     last_result_s: float | None = None
     """When the first and the last run returned, from the start of :attr:`elapsed_s`, [s]."""
@@ -452,11 +471,13 @@ def execute(
     :mod:`wam_mic.sweeps.figures`).
 
     ``progress``: ``None`` shows the bar on a terminal only; ``figures=False`` writes the
-    table alone; ``say`` receives one line per variant that runs again because its inputs
-    changed (and why), and one for those retried after an error. One of ``interrupts``
+    tables alone (the frontier study's too, without its figure) and removes the figures an
+    earlier call wrote into ``out_dir`` (see the module's docstring); ``say`` receives one
+    line per variant that runs again because its inputs changed (and why), and one for
+    those retried after an error. One of ``interrupts``
     raised during the runs (SIGINT's ``KeyboardInterrupt``; a caller's SIGTERM exception)
     stops the workers and returns with ``interrupted`` set, the finished variants kept and
-    tabulated (no figures). ``task_function`` replaces
+    tabulated (no figures: an earlier call's are removed). ``task_function`` replaces
     :func:`wam_mic.sweeps.worker.run_task` in the workers (it must be importable by name
     there). ``say`` also receives one line per variant whose worker died while running it
     and that runs again.
@@ -571,6 +592,7 @@ def _execute(
         bar.close()
     elapsed = time.perf_counter() - started
     rows = table.rows(sweep, variants, runs_dir, inputs=planned.inputs)
+    # The table first: the earlier figures it supersedes are removed only once it is written.
     written = list(table.write_table(rows, out_dir))
     if figures and stopped_by is None:
         written += write_figures(sweep, rows, out_dir / "figures")
@@ -578,6 +600,9 @@ def _execute(
         from wam_mic.sweeps import frontier
 
         written += frontier.write_study(sweep, variants, rows, out_dir, figure=figures)
+    drawn = set(_figure_names(written, out_dir))
+    stale = [name for name in _listed_figures(out_dir) if name not in drawn]
+    stale = [name for name in stale if _is_file(out_dir / name)]
     statuses = Counter(row["status"] for row in rows)
     failures = tuple(
         (row["variant"], row["hash"], row["status"], row.get("error") or "")
@@ -596,6 +621,7 @@ def _execute(
         backend=backend,
         workers=workers,
         files=tuple(written),
+        removed=tuple(out_dir / name for name in stale),
         first_result_s=returned[0] if returned else None,
         last_result_s=returned[-1] if returned else None,
         rerun=tuple((v.index, v.hash, why) for v, why in planned.rerun),
@@ -604,8 +630,61 @@ def _execute(
         hashes=tuple(v.hash for v in variants),
         steady_loop_s=None if None in loops[1:] else sum(t for t in loops[1:] if t is not None),
     )
-    write_text(out_dir / "sweep.json", json.dumps(_report_json(sweep, report), indent=2) + "\n")
+    _write_report(sweep, report)
     return report
+
+
+def _figure_names(files: Iterable[Path], out_dir: Path) -> list[str]:
+    """The figure files among ``files`` (written into ``out_dir/figures``), relative to
+    ``out_dir``, "/"-separated."""
+    return [f"figures/{p.name}" for p in files if p.parent == out_dir / "figures"]
+
+
+def _listed_figures(out_dir: Path) -> list[str]:
+    """The figure files that ``out_dir/sweep.json`` lists (``"figures"``, and those a call
+    stopped while it removed them left under ``"removing"``), only names of the form
+    :data:`FIGURE_NAME`; none when it is missing, unreadable or lists none."""
+    try:
+        previous = json.loads((out_dir / "sweep.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return []
+    if not isinstance(previous, dict):
+        return []
+    names = []
+    for key in ("figures", "removing"):
+        listed = previous.get(key)
+        if isinstance(listed, list):
+            names += [n for n in listed if isinstance(n, str) and FIGURE_NAME.fullmatch(n)]
+    return list(dict.fromkeys(names))
+
+
+def _is_file(path: Path) -> bool:
+    """A file or a link (removing a link removes the link), not a folder."""
+    return path.is_symlink() or path.is_file()
+
+
+def _write_report(sweep: Sweep, report: SweepReport) -> None:
+    """Write ``sweep.json`` and remove :attr:`SweepReport.removed`, in an order that an
+    interruption at any point leaves true: ``"figures"`` names files that exist (written
+    before it), and an earlier figure still on disk stays named, under ``"removing"`` while
+    it is removed, so that the next call removes it if this one did not.
+
+    Raises:
+        StorageError: a write or a removal failed.
+    """
+    path = report.out_dir / "sweep.json"
+    facts = _report_json(sweep, report)
+    if report.removed:
+        removing = [f"figures/{p.name}" for p in report.removed]
+        write_text(path, json.dumps({**facts, "removing": removing}, indent=2) + "\n")
+        for figure in report.removed:
+            try:
+                figure.unlink(missing_ok=True)
+            except OSError as exc:
+                raise storage_error(exc, figure, "removing the earlier figure") from None
+        with contextlib.suppress(OSError):
+            os.rmdir(report.out_dir / "figures")  # only if that left it empty
+    write_text(path, json.dumps(facts, indent=2) + "\n")
 
 
 def _loop_time(outcome: Outcome) -> float | None:
@@ -735,6 +814,7 @@ def _report_json(sweep: Sweep, report: SweepReport) -> dict[str, Any]:
         "steady_loop_s": report.steady_loop_s,
         "loop_bound_runs_per_minute": report.loop_bound_runs_per_minute,
         "loop_bound_ratio": report.loop_bound_ratio,
+        "figures": _figure_names(report.files, report.out_dir),
     }
 
 
