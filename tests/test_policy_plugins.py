@@ -141,7 +141,8 @@ def test_a_plugin_runs_through_wam_mic_sweep(tmp_path):
         '[[axis]]\nkey = "policy.kind"\nvalues = ["python", "constant"]\n'
     )
     out = tmp_path / "sweep"
-    assert main(["sweep", str(folder / "sweep.toml"), "--out", str(out), "--workers", "2"]) == 0
+    argv = ["sweep", str(folder / "sweep.toml"), "--out", str(out), "--workers", "2"]
+    assert main([*argv, "--no-figures"]) == 0
     summaries = [json.loads(p.read_text()) for p in sorted(out.glob("runs/*/summary.json"))]
     by_kind: dict[str, list] = {}
     for s in summaries:

@@ -101,7 +101,7 @@ def test_a_changed_demonstration_runs_its_variants_again_and_says_why(tmp_path, 
 def test_another_version_or_no_recorded_inputs_runs_again(tmp_path, capsys):
     path = write_sweep(tmp_path, SMALL)
     out = tmp_path / "out"
-    assert main([str(path), "--out", str(out), "--workers", "2"]) == 0
+    assert main([str(path), "--out", str(out), "--workers", "2", "--no-figures"]) == 0
     variants = resolve(load_sweep(path), out / "runs")
     older = out / "runs" / variants[1].hash / "variant.json"
     facts = json.loads(older.read_text())
@@ -109,7 +109,7 @@ def test_another_version_or_no_recorded_inputs_runs_again(tmp_path, capsys):
     legacy = out / "runs" / variants[2].hash / "variant.json"
     legacy.write_text(json.dumps({k: v for k, v in facts.items() if k != "inputs"}))
     capsys.readouterr()
-    assert main([str(path), "--out", str(out), "--workers", "2"]) == 0
+    assert main([str(path), "--out", str(out), "--workers", "2", "--no-figures"]) == 0
     stdout = capsys.readouterr().out
     assert "4 variants, 2 run, 2 done before" in stdout
     assert f"variant 1 ({variants[1].hash}) runs again: it was run by wam_mic 0.0.1" in stdout
@@ -194,9 +194,10 @@ def test_a_sweep_folder_is_claimed_and_a_dry_run_claims_nothing(tmp_path, capsys
     empty.mkdir()
     assert main([str(path), "--out", str(empty), "--dry-run"]) == 0
     assert list(empty.iterdir()) == []
-    assert main([str(path), "--out", str(empty), "--workers", "2"]) == 0
+    assert main([str(path), "--out", str(empty), "--workers", "2", "--no-figures"]) == 0
     assert json.loads((empty / MANIFEST).read_text())["kind"] == "sweep"
-    assert main([str(path), "--out", str(empty), "--workers", "2"]) == 0  # its own: resumed
+    # its own: resumed
+    assert main([str(path), "--out", str(empty), "--workers", "2", "--no-figures"]) == 0
     assert "0 run, 4 done before" in capsys.readouterr().out
 
 
