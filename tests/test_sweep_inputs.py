@@ -19,7 +19,7 @@ from test_sweeps import SMALL, TIMING, unit_mass_base, write_sweep
 
 from wam_mic.cli import main as cli_main
 from wam_mic.errors import InputError
-from wam_mic.storage import MANIFEST, folder_lock
+from wam_mic.storage import MANIFEST, RUN_FIGURES, folder_lock
 from wam_mic.sweeps import MAX_VARIANTS, check_size, load_sweep, read_table, resolve
 from wam_mic.sweeps.executor import execute, input_changes, record, wam_mic_version
 from wam_mic.sweeps.spec import Spaced, _round
@@ -166,10 +166,12 @@ def test_a_rerun_leaves_no_review_file_of_the_previous_run(tmp_path):
     with_files = Outcome(variant.hash, "error", 0.0, None, "x", {"recording.rrd": b"old"})
     record(variant, with_files, run_dir)
     (run_dir / "figures").mkdir()
-    (run_dir / "figures" / "fig4.png").write_bytes(b"old")
+    (run_dir / "figures" / RUN_FIGURES["fig4"]).write_bytes(b"old")
+    (run_dir / "figures" / "mine.png").write_bytes(b"a user's")
     record(variant, Outcome(variant.hash, "error", 0.0, None, "y"), run_dir)
     assert not (run_dir / "recording.rrd").exists()
-    assert not (run_dir / "figures" / "fig4.png").exists()
+    assert not (run_dir / "figures" / RUN_FIGURES["fig4"]).exists()
+    assert (run_dir / "figures" / "mine.png").read_bytes() == b"a user's"  # not wam_mic's
     assert json.loads((run_dir / "summary.json").read_text())["error"] == "y"
 
 

@@ -40,7 +40,7 @@ from matplotlib.patches import Ellipse
 from wam_mic.errors import InputError
 from wam_mic.review.entities import AXIS_COLORS, human_holds
 from wam_mic.sim.log import TickLog
-from wam_mic.storage import atomic_path
+from wam_mic.storage import RUN_FIGURES, atomic_path
 
 if TYPE_CHECKING:
     from wam_mic.experiments.runner import RunResult
@@ -342,11 +342,14 @@ def figure_7(result: RunResult, axis: str = "x2") -> Figure:
 
 
 FIGURES: dict[str, tuple[str, Callable[..., Figure]]] = {
-    "fig3": ("fig3_positions_velocities.png", figure_3),
-    "fig4": ("fig4_energy_stiffness_damping.png", figure_4),
-    "fig5": ("fig5_perturbation_errors.png", figure_5),
-    "fig6": ("fig6_gmm.png", figure_6),
-    "fig7": ("fig7_probe_gains.png", figure_7),
+    name: (RUN_FIGURES[name], build)
+    for name, build in (
+        ("fig3", figure_3),
+        ("fig4", figure_4),
+        ("fig5", figure_5),
+        ("fig6", figure_6),
+        ("fig7", figure_7),
+    )
 }
 """Name -> (file name, builder) of every figure."""
 

@@ -4,6 +4,7 @@ that are never half-written and never replace what wam_mic did not write (:mod:`
 from wam_mic.storage.files import atomic_path, storage_error, write_bytes, write_text
 from wam_mic.storage.folders import (
     MANIFEST,
+    RUN_FIGURES,
     OutputFolder,
     claim_folder,
     folder_lock,
@@ -12,6 +13,7 @@ from wam_mic.storage.folders import (
 
 __all__ = [
     "MANIFEST",
+    "RUN_FIGURES",
     "OutputFolder",
     "atomic_path",
     "claim_folder",

@@ -56,6 +56,7 @@ from wam_mic.storage.files import reason, write_text
 
 __all__ = [
     "MANIFEST",
+    "RUN_FIGURES",
     "OutputFolder",
     "claim_folder",
     "exchange",
@@ -66,6 +67,16 @@ __all__ = [
 MANIFEST = ".wam_mic.json"
 """The file that marks a folder as written by wam_mic: ``{"written_by": "wam_mic",
 "kind": ..., "version": ..., "files": [relative paths, "/"-separated]}``."""
+
+RUN_FIGURES = {
+    "fig3": "fig3_positions_velocities.png",
+    "fig4": "fig4_energy_stiffness_damping.png",
+    "fig5": "fig5_perturbation_errors.png",
+    "fig6": "fig6_gmm.png",
+    "fig7": "fig7_probe_gains.png",
+}
+"""The file name, in a run's ``figures/``, of each figure a run writes
+(:mod:`wam_mic.review.figures`): the only names there that wam_mic replaces or removes."""
 
 LEGACY_RUN_FILES = ("summary.json", "scenario.toml", "recording.rrd", "side.mp4", "figures/*.png")
 """What a run folder held before manifests: a folder of only these (``summary.json`` among

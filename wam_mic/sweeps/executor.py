@@ -71,7 +71,14 @@ from tqdm import tqdm
 
 from wam_mic.assets import portable_path
 from wam_mic.errors import InputError
-from wam_mic.storage import claim_folder, folder_lock, storage_error, write_bytes, write_text
+from wam_mic.storage import (
+    RUN_FIGURES,
+    claim_folder,
+    folder_lock,
+    storage_error,
+    write_bytes,
+    write_text,
+)
 from wam_mic.sweeps import table, worker
 from wam_mic.sweeps.pool import run_local
 from wam_mic.sweeps.results import input_changes, read_facts, read_summary
@@ -746,9 +753,9 @@ def _remove_previous(run_dir: Path, outcome: Outcome) -> None:
             (run_dir / "recording.rrd").unlink(missing_ok=True)
         figures = run_dir / "figures"
         if figures.is_dir() and not figures.is_symlink():
-            for png in figures.glob("*.png"):
-                if f"figures/{png.name}" not in new:
-                    png.unlink()
+            for name in RUN_FIGURES.values():  # a file of another name is not wam_mic's
+                if f"figures/{name}" not in new:
+                    (figures / name).unlink(missing_ok=True)
     except OSError as exc:
         raise storage_error(exc, run_dir, "clearing the previous run in") from None
 
