@@ -6,10 +6,9 @@ from pathlib import Path
 
 # One BLAS/OpenMP thread in each test process and in what it starts: pytest-xdist already runs
 # one worker per core, and a BLAS pool per worker of one thread per core oversubscribes the
-# machine (OpenBLAS's idle threads spin). Measured on 2 cores: 117 s -> 98 s of CPU, 71 s ->
-# 60 s of wall time for the suite. Numbers differ from a multi-threaded BLAS in the last bits
-# only, which every cross-configuration comparison here allows for. Set before NumPy loads
-# (here, in the workers); threadpoolctl catches a BLAS a plugin loaded earlier.
+# machine (OpenBLAS's idle threads spin). Numbers differ from a multi-threaded BLAS in the
+# last bits only, which every cross-configuration comparison here allows for. Set before
+# NumPy loads (here, in the workers); threadpoolctl catches a BLAS a plugin loaded earlier.
 for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_name, "1")
 
@@ -19,24 +18,23 @@ from threadpoolctl import threadpool_limits  # noqa: E402
 threadpool_limits(limits=1)
 
 SLOWEST_FIRST = (
+    "test_scenarios.py",
     "test_full_disk.py",
     "test_sweep_processes.py",
-    "test_policy_plugins.py",
     "test_sweeps.py",
+    "test_frontier.py",
     "test_sweep_inputs.py",
-    "test_jit.py",
-    "test_recording.py",
-    "test_scenarios.py",
     "test_browser.py",
-    "test_reuse.py",
+    "test_recording.py",
     "test_run_outputs.py",
-    "test_docs.py",
     "test_packaging.py",
-    "test_storage.py",
-    "test_input_edges.py",
-    "test_gp_scale.py",
+    "test_jit.py",
     "test_cli.py",
     "test_counterfactuals.py",
+    "test_reuse.py",
+    "test_policy_plugins.py",
+    "test_figures.py",
+    "test_docs.py",
 )
 """Test files by decreasing wall time in the suite (the sum of each file's durations,
 ``pytest --durations=0``), each above 4 s; the others follow in their own order. Wall time,
