@@ -1,17 +1,15 @@
 """The frontier study (scenarios/sweeps/frontier.toml, wam_mic.sweeps.frontier): the sweep
 axes it is made of (several keys at once, the base scenario, the GP's demonstration), its
 table against separately run scenarios, its figure's artists and the table without it
-(``--no-figures``), the Pareto front against a brute-force check, and the same numbers on
-Ray."""
+(``--no-figures``), and the Pareto front against a brute-force check. The same numbers on Ray
+are tests/test_sweeps.py's, on the Ray instance its tests share."""
 
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import itertools
 import json
 import math
-import os
 import shutil
 from pathlib import Path
 
@@ -23,7 +21,6 @@ from wam_mic.demos import load_demonstration
 from wam_mic.errors import InputError
 from wam_mic.experiments import load_scenario, run
 from wam_mic.sweeps import flatten, load_sweep, resolve
-from wam_mic.sweeps.executor import execute
 from wam_mic.sweeps.frontier import (
     FRONT,
     frontier_figure,
@@ -304,28 +301,6 @@ def test_no_figures_writes_the_frontier_table_and_removes_its_earlier_figure(
     assert (out / "frontier.md").read_text() == (swept / "frontier.md").read_text()
     assert not (out / "figures").exists()
     assert json.loads((out / "sweep.json").read_text())["figures"] == []
-
-
-def test_the_same_frontier_numbers_on_ray(reduced, tmp_path, monkeypatch):
-    """The three runs of one policy and demonstration on Ray give the frontier row the local
-    pool gave."""
-    if importlib.util.find_spec("ray") is None and not os.environ.get("CI"):
-        pytest.skip("Ray is not installed (pip install '.[cluster]')")
-    monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")
-    monkeypatch.setenv("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
-    monkeypatch.setenv("RAY_worker_niceness", "0")
-    sweep, variants, out, _ = reduced
-    chosen = tuple(v for v in variants if v.columns(sweep.axes)["policy"] == "constant, stiff"
-                   and v.columns(sweep.axes)["demonstration"] == 1)  # fmt: skip
-    assert len(chosen) == 3
-    on_ray = tmp_path / "ray"
-    report = execute(sweep, chosen, on_ray, backend="ray", workers=2, progress=False,
-                     figures=False)  # fmt: skip
-    assert report.ran == 3
-    local = frontier_rows(sweep, variants, table_rows(sweep, variants, out / "runs"))
-    ray = frontier_rows(sweep, chosen, table_rows(sweep, chosen, on_ray / "runs"))
-    (expected,) = [r for r in local if (r["policy"], r["demonstration"]) == ("constant, stiff", 1)]
-    assert ray == [expected]
 
 
 # --- the Pareto front and the figure -----------------------------------------------------

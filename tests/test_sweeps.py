@@ -422,12 +422,34 @@ def test_resume_skips_what_is_done_and_one_worker_gives_the_same(small_sweep):
     same_results(read_table(out / "results.parquet"), before)
 
 
-def test_the_same_results_on_ray(small_sweep, tmp_path, monkeypatch):
+@pytest.fixture(scope="module")
+def local_ray():
+    """One local Ray instance of two CPUs for this module's Ray tests, started as
+    ``execute`` starts one (:func:`~wam_mic.sweeps.executor._ray_connect`); ``execute`` runs
+    on a Ray that is initialised already and leaves it running, so the tests share its
+    processes. Shut down after them."""
     if importlib.util.find_spec("ray") is None and not os.environ.get("CI"):
         pytest.skip("Ray is not installed (pip install '.[cluster]')")
-    monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")
-    monkeypatch.setenv("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # loopback only
-    monkeypatch.setenv("RAY_worker_niceness", "0")
+    import ray
+
+    from wam_mic.sweeps.executor import _ray_connect, _ray_shutdown
+
+    names = ("RAY_USAGE_STATS_ENABLED", "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "RAY_worker_niceness")
+    saved = {name: os.environ.get(name) for name in names}
+    assert _ray_connect(2, None)  # it started Ray
+    try:
+        yield ray
+    finally:
+        _ray_shutdown()
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+    assert not ray.is_initialized()
+
+
+def test_the_same_results_on_ray(small_sweep, tmp_path, local_ray):
     path, out, _, _ = small_sweep
     sweep = load_sweep(path)
     on_ray = tmp_path / "ray"
@@ -437,6 +459,31 @@ def test_the_same_results_on_ray(small_sweep, tmp_path, monkeypatch):
     )
     assert report.ran == 2 and report.statuses == {"ok": 2}
     same_results(read_table(on_ray / "results.parquet"), read_table(out / "results.parquet")[1:3])
+    assert local_ray.is_initialized()  # a Ray it did not start is left running
+
+
+def test_the_same_frontier_numbers_on_ray(tmp_path, local_ray):
+    """The three runs of one policy and demonstration of the reduced frontier
+    (tests/test_frontier.py) on Ray give the frontier row the local pool gave."""
+    from test_frontier import REDUCED
+
+    from wam_mic.sweeps.frontier import frontier_rows
+
+    path = tmp_path / "frontier_reduced.toml"
+    path.write_text(REDUCED)
+    sweep = load_sweep(path)
+    rows = {}
+    for backend in ("local", "ray"):
+        variants = resolve(sweep, tmp_path / backend / "runs")
+        chosen = tuple(v for v in variants if v.columns(sweep.axes)["policy"] == "constant, stiff"
+                       and v.columns(sweep.axes)["demonstration"] == 1)  # fmt: skip
+        assert len(chosen) == 3
+        report = execute(sweep, chosen, tmp_path / backend, backend=backend, workers=2,
+                         progress=False, figures=False)  # fmt: skip
+        assert report.ran == 3 and report.statuses == {"ok": 3}
+        table = table_rows(sweep, chosen, tmp_path / backend / "runs")
+        rows[backend] = frontier_rows(sweep, chosen, table)
+    assert len(rows["ray"]) == 1 and rows["ray"] == rows["local"]
 
 
 def test_a_failing_variant_is_recorded_and_the_sweep_goes_on_with_recordings(tmp_path, capsys):
