@@ -21,6 +21,7 @@ from wam_mic.demos import load_demonstration
 from wam_mic.errors import InputError
 from wam_mic.experiments import load_scenario, run
 from wam_mic.sweeps import flatten, load_sweep, resolve
+from wam_mic.sweeps.executor import execute
 from wam_mic.sweeps.frontier import (
     FRONT,
     frontier_figure,
@@ -289,7 +290,7 @@ def test_no_figures_writes_the_frontier_table_and_removes_its_earlier_figure(
     reduced, tmp_path, capsys
 ):
     _, _, swept, _ = reduced
-    listed = json.loads((swept / "sweep.json").read_text())["figures"]
+    listed = json.loads((swept / "sweep.json").read_text())["derived"]
     assert {"figures/frontier.png", "figures/frontier.svg"} <= set(listed)
     assert all((swept / name).is_file() for name in listed)
     out = tmp_path / "out"
@@ -300,7 +301,33 @@ def test_no_figures_writes_the_frontier_table_and_removes_its_earlier_figure(
     assert (out / "frontier.csv").read_text() == (swept / "frontier.csv").read_text()
     assert (out / "frontier.md").read_text() == (swept / "frontier.md").read_text()
     assert not (out / "figures").exists()
-    assert json.loads((out / "sweep.json").read_text())["figures"] == []
+    assert json.loads((out / "sweep.json").read_text())["derived"] == [
+        "frontier.csv",
+        "frontier.md",
+    ]
+
+
+def test_an_interrupted_resume_removes_the_earlier_frontier(reduced, tmp_path, monkeypatch):
+    """Stopped before any run returned: the results table is written again, and what the
+    earlier table gave (the frontier's table and figure) is gone, not left beside it."""
+    import wam_mic.sweeps.executor as executor
+
+    sweep, _, swept, _ = reduced
+    out = tmp_path / "out"
+    shutil.copytree(swept, out, symlinks=True)
+
+    def stopped(*_args):
+        raise KeyboardInterrupt
+        yield  # a generator, as the pool's runner is
+
+    monkeypatch.setattr(executor, "run_local", stopped)
+    report = execute(sweep, resolve(sweep, out / "runs"), out, workers=1, progress=False)
+    assert report.interrupted
+    assert {p.name for p in report.removed} >= {"frontier.csv", "frontier.md", "frontier.png"}
+    assert not (out / "frontier.csv").exists() and not (out / "frontier.md").exists()
+    assert not (out / "figures").exists()
+    assert json.loads((out / "sweep.json").read_text())["derived"] == []
+    assert (out / "results.csv").read_text() == (swept / "results.csv").read_text()
 
 
 # --- the Pareto front and the figure -----------------------------------------------------

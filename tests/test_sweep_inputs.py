@@ -229,7 +229,7 @@ def figure_files(out: Path) -> list[str]:
 
 
 def listed(out: Path) -> list[str]:
-    return sorted(json.loads((out / "sweep.json").read_text())["figures"])
+    return sorted(json.loads((out / "sweep.json").read_text())["derived"])
 
 
 PLOTTED = [
@@ -271,7 +271,7 @@ def test_a_resume_without_figures_removes_the_earlier_ones_and_keeps_a_users(
     assert figure_files(out) == ["figures/mine.png", "figures/notes.txt"]
     assert (out / "figures" / "mine.png").read_bytes() == b"my own figure"
     facts = json.loads((out / "sweep.json").read_text())
-    assert facts["figures"] == [] and "removing" not in facts
+    assert facts["derived"] == [] and "removing" not in facts
     # figures/ goes once nothing is left in it, and a folder of only wam_mic's is still ours
     (out / "figures" / "notes.txt").unlink()
     (out / "figures" / "mine.png").unlink()
@@ -323,7 +323,7 @@ def test_a_resume_stopped_while_it_removes_figures_leaves_them_named(
         with pytest.raises(KeyboardInterrupt):
             execute(sweep, variants, out, workers=1, progress=False, figures=False)
     facts = json.loads((out / "sweep.json").read_text())
-    assert facts["figures"] == [] and sorted(facts["removing"]) == PLOTTED
+    assert facts["derived"] == [] and sorted(facts["removing"]) == PLOTTED
     assert figure_files(out) == PLOTTED
     assert main([str(path), "--out", str(out), "--workers", "1", "--no-figures"]) == 0
     assert "removed 2 earlier figure(s)" in capsys.readouterr().out
@@ -353,7 +353,7 @@ def test_a_sweep_json_without_the_list_removes_nothing(swept, tmp_path, capsys):
     """An earlier wam_mic's sweep.json names no figure; nor does one naming other files."""
     path, out = resumed(swept, tmp_path)
     facts = json.loads((out / "sweep.json").read_text())
-    del facts["figures"]
+    del facts["derived"]
     (out / "sweep.json").write_text(json.dumps(facts))
     assert main([str(path), "--out", str(out), "--workers", "1", "--no-figures"]) == 0
     assert "removed" not in capsys.readouterr().out
@@ -361,7 +361,7 @@ def test_a_sweep_json_without_the_list_removes_nothing(swept, tmp_path, capsys):
     # names that are not a figure's in figures/ are never removed
     others = ["results.csv", "figures/../results.parquet", "../out/sweep.toml", "runs",
               "figures/sub/x.png", "/etc/hostname"]  # fmt: skip
-    (out / "sweep.json").write_text(json.dumps({**facts, "figures": others, "removing": others}))
+    (out / "sweep.json").write_text(json.dumps({**facts, "derived": others, "removing": others}))
     assert main([str(path), "--out", str(out), "--workers", "1", "--no-figures"]) == 0
     assert "removed" not in capsys.readouterr().out
     assert figure_files(out) == PLOTTED

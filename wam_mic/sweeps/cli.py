@@ -222,7 +222,9 @@ def _print_report(name: str, report: SweepReport) -> None:
     if len(report.failures) > 10:
         print(f"  ... and {len(report.failures) - 10} more (results.csv, status)")
     figures = sum(1 for p in report.files if p.suffix == ".png")
-    removed = len({p.stem for p in report.removed})
-    gone = f"; removed {removed} earlier figure(s) not drawn again" if removed else ""
+    figures_gone = len({p.stem for p in report.removed if p.parent.name == "figures"})
+    stale = [f"{figures_gone} earlier figure(s)"] if figures_gone else []
+    stale += [p.name for p in report.removed if p.parent.name != "figures"]
+    gone = f"; removed {', '.join(stale)} not drawn again" if stale else ""
     wrote = f"results.parquet, results.csv, {figures} figure(s){gone}"
     print(f"  wrote into {report.out_dir}: {wrote}")

@@ -38,14 +38,14 @@ variant that fails gets a ``summary.json`` holding ``status`` (``"bad_input"`` o
 ``"error"``) and ``error``. The results table holds the variants whose recorded inputs are
 the current ones.
 
-At the end of each call the table is written, then the figures (unless ``figures=False``
-or the sweep was stopped), then ``sweep.json``, which lists the figure files this call
-wrote (``"figures"``, relative to the folder). A figure that the previous ``sweep.json``
-listed (a name of the form :data:`FIGURE_NAME`) and this call did not write again no
-longer describes the table, and is removed (:func:`_write_report`): nothing else in
-``figures/`` is, and a ``sweep.json`` without the list removes nothing; ``figures/`` goes
-only if that leaves it empty. A call stopped while it draws its figures leaves the
-previous ``sweep.json`` in place, whose list the next call removes.
+At the end of each call the table is written, then what is drawn from it: the figures
+(unless ``figures=False``) and the frontier study's table, unless the sweep was stopped;
+then ``sweep.json``, which lists those files (``"derived"``, relative to the folder). A file
+that the previous ``sweep.json`` listed (a name of the form :data:`DERIVED_NAME`) and this
+call did not write again no longer describes the table, and is removed
+(:func:`_write_report`): nothing else is, and a ``sweep.json`` without the list removes
+nothing; ``figures/`` goes only if that leaves it empty. A call stopped while it draws
+leaves the previous ``sweep.json`` in place, whose list the next call removes.
 """
 
 from __future__ import annotations
@@ -93,11 +93,11 @@ RAY_EXTRA = "pip install 'wam_mic[cluster]'"
 RETRIED = ("error", "interrupted")
 """Statuses of a finished variant that a later sweep into the same folder runs again."""
 
-FIGURE_NAME = re.compile(r"figures/[A-Za-z0-9._-]+\.(png|svg)")
-"""The form of a figure file that ``sweep.json`` lists, relative to the sweep's folder (what
-:func:`wam_mic.sweeps.figures.write_figures` and the frontier study name theirs): only a
-name of this form is ever removed, so an edited ``sweep.json`` cannot reach outside
-``figures/``."""
+DERIVED_NAME = re.compile(r"figures/[A-Za-z0-9._-]+\.(png|svg)|frontier\.(csv|md)")
+"""The form of a file drawn from the results table that ``sweep.json`` lists, relative to
+the sweep's folder: a figure (what :func:`wam_mic.sweeps.figures.write_figures` and the
+frontier study name theirs) or the frontier study's table. Only a name of this form is ever
+removed, so an edited ``sweep.json`` cannot reach anything else."""
 
 ADDRESS_TIMEOUT_S = 5.0
 """How long :func:`check_address` waits for a Ray cluster's address to accept a
@@ -607,8 +607,8 @@ def _execute(
         from wam_mic.sweeps import frontier
 
         written += frontier.write_study(sweep, variants, rows, out_dir, figure=figures)
-    drawn = set(_figure_names(written, out_dir))
-    stale = [name for name in _listed_figures(out_dir) if name not in drawn]
+    drawn = set(_derived_names(written, out_dir))
+    stale = [name for name in _listed_derived(out_dir) if name not in drawn]
     stale = [name for name in stale if _is_file(out_dir / name)]
     statuses = Counter(row["status"] for row in rows)
     failures = tuple(
@@ -641,16 +641,17 @@ def _execute(
     return report
 
 
-def _figure_names(files: Iterable[Path], out_dir: Path) -> list[str]:
-    """The figure files among ``files`` (written into ``out_dir/figures``), relative to
-    ``out_dir``, "/"-separated."""
-    return [f"figures/{p.name}" for p in files if p.parent == out_dir / "figures"]
+def _derived_names(files: Iterable[Path], out_dir: Path) -> list[str]:
+    """The files among ``files`` that are drawn from the results table (figures, the
+    frontier study's table: :data:`DERIVED_NAME`), relative to ``out_dir``, "/"-separated."""
+    names = [p.relative_to(out_dir).as_posix() for p in files if p.is_relative_to(out_dir)]
+    return [name for name in names if DERIVED_NAME.fullmatch(name)]
 
 
-def _listed_figures(out_dir: Path) -> list[str]:
-    """The figure files that ``out_dir/sweep.json`` lists (``"figures"``, and those a call
-    stopped while it removed them left under ``"removing"``), only names of the form
-    :data:`FIGURE_NAME`; none when it is missing, unreadable or lists none."""
+def _listed_derived(out_dir: Path) -> list[str]:
+    """The files drawn from the table that ``out_dir/sweep.json`` lists (``"derived"``, and
+    those a call stopped while it removed them left under ``"removing"``), only names of the
+    form :data:`DERIVED_NAME`; none when it is missing, unreadable or lists none."""
     try:
         previous = json.loads((out_dir / "sweep.json").read_text(encoding="utf-8"))
     except (OSError, ValueError):
@@ -658,10 +659,10 @@ def _listed_figures(out_dir: Path) -> list[str]:
     if not isinstance(previous, dict):
         return []
     names = []
-    for key in ("figures", "removing"):
+    for key in ("derived", "removing"):
         listed = previous.get(key)
         if isinstance(listed, list):
-            names += [n for n in listed if isinstance(n, str) and FIGURE_NAME.fullmatch(n)]
+            names += [n for n in listed if isinstance(n, str) and DERIVED_NAME.fullmatch(n)]
     return list(dict.fromkeys(names))
 
 
@@ -672,9 +673,9 @@ def _is_file(path: Path) -> bool:
 
 def _write_report(sweep: Sweep, report: SweepReport) -> None:
     """Write ``sweep.json`` and remove :attr:`SweepReport.removed`, in an order that an
-    interruption at any point leaves true: ``"figures"`` names files that exist (written
-    before it), and an earlier figure still on disk stays named, under ``"removing"`` while
-    it is removed, so that the next call removes it if this one did not.
+    interruption at any point leaves true: ``"derived"`` names files that exist (written
+    before it), and an earlier one still on disk stays named, under ``"removing"`` while it
+    is removed, so that the next call removes it if this one did not.
 
     Raises:
         StorageError: a write or a removal failed.
@@ -682,13 +683,13 @@ def _write_report(sweep: Sweep, report: SweepReport) -> None:
     path = report.out_dir / "sweep.json"
     facts = _report_json(sweep, report)
     if report.removed:
-        removing = [f"figures/{p.name}" for p in report.removed]
+        removing = _derived_names(report.removed, report.out_dir)
         write_text(path, json.dumps({**facts, "removing": removing}, indent=2) + "\n")
-        for figure in report.removed:
+        for stale in report.removed:
             try:
-                figure.unlink(missing_ok=True)
+                stale.unlink(missing_ok=True)
             except OSError as exc:
-                raise storage_error(exc, figure, "removing the earlier figure") from None
+                raise storage_error(exc, stale, "removing the stale") from None
         with contextlib.suppress(OSError):
             os.rmdir(report.out_dir / "figures")  # only if that left it empty
     write_text(path, json.dumps(facts, indent=2) + "\n")
@@ -821,7 +822,7 @@ def _report_json(sweep: Sweep, report: SweepReport) -> dict[str, Any]:
         "steady_loop_s": report.steady_loop_s,
         "loop_bound_runs_per_minute": report.loop_bound_runs_per_minute,
         "loop_bound_ratio": report.loop_bound_ratio,
-        "figures": _figure_names(report.files, report.out_dir),
+        "derived": _derived_names(report.files, report.out_dir),
     }
 
 
