@@ -643,3 +643,23 @@ def test_a_headless_wam_mic_process_loads_no_gl_backend_and_still_renders():
         [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=False
     )
     assert done.returncode == 0, done.stderr
+
+
+def test_the_torques_lines_are_named_as_the_arms_joints(wam, tmp_path):
+    """``plots/joint_torque`` and ``plots/joint_torque_ratio`` name their lines with the
+    run's arm's joints (its description's, in the order of ``tau``)."""
+    result, path = wam
+    renamed = dataclasses.replace(
+        result.scene.robot, joints=tuple(f"wam_{name}" for name in result.scene.robot.joints)
+    )
+    other = dataclasses.replace(result, scene=dataclasses.replace(result.scene, robot=renamed))
+    for run, written, joints in (
+        (result, path, result.scene.robot.joints),
+        (other, recording.write_recording(other, tmp_path / "renamed.rrd"), renamed.joints),
+    ):
+        store = _store(written)
+        for entity in (entities.JOINT_TORQUE, entities.JOINT_TORQUE_RATIO):
+            table = store.reader(index=entities.TIMELINE, contents=f"/{entity}").to_arrow_table()
+            names = table.column(f"/{entity}:SeriesLines:names").to_pylist()
+            assert {tuple(n) for n in names if n is not None} == {joints}, run.scenario.name
+    assert len(joints) == result.log.tau.shape[1]
