@@ -229,7 +229,7 @@ def log_run(
     if scene is not None:
         _log_bodies(recording, scene, log, ticks, checkpoint)
     _log_task_space(recording, result, ticks, checkpoint)
-    joints = None if scene is None else scene.robot.joints
+    joints = () if scene is None else scene.robot.joints
     _log_series(recording, log, ticks, checkpoint, joints=joints)
     if result.injected_power is not None:
         _log_passivity(recording, result, ticks, checkpoint)
@@ -443,9 +443,9 @@ def _log_task_space(recording, result, ticks, checkpoint=None) -> None:
             )
 
 
-def _log_series(recording, log, ticks, checkpoint=None, *, joints=None) -> None:
+def _log_series(recording, log, ticks, checkpoint=None, *, joints: Sequence[str] = ()) -> None:
     """The ``plots/`` series; ``joints``: the arm's joint names, which name its torques'
-    lines (``joint1`` ... when ``None``)."""
+    lines (none for a unit-mass run, which has no torques)."""
     perturbed = bool(np.any(log.f_ext != 0.0))
     for k, (block, index) in enumerate(_blocks(log, ticks, checkpoint)):
         for path, values, names, colors in _series(log, block, perturbed=perturbed, joints=joints):
@@ -457,7 +457,7 @@ def _log_series(recording, log, ticks, checkpoint=None, *, joints=None) -> None:
 
 
 def _series(
-    log, block, *, perturbed: bool, joints: Sequence[str] | None = None
+    log, block, *, perturbed: bool, joints: Sequence[str] = ()
 ) -> Iterator[tuple[str, np.ndarray, Sequence[str], Sequence[tuple]]]:
     """The ``plots/`` series at the ticks ``block``, shape (B,): ``(path, values (B, S),
     names (S,), colors (S,))`` each; ``perturbed`` adds the perturbation force; ``joints``
@@ -480,10 +480,9 @@ def _series(
     if log.hand_grip is not None:
         yield HAND_DEVIATION, log.hand_grip[block] - log.hand[block], AXES, AXIS_COLORS
     if log.tau is not None:
-        n = log.tau.shape[1]
-        names = list(joints) if joints is not None else [f"joint{j + 1}" for j in range(n)]
-        if len(names) != n:
-            raise ValueError(f"joints: {len(names)} names for {n} torques")
+        names = list(joints)
+        if len(names) != log.tau.shape[1]:
+            raise ValueError(f"joints: {len(names)} names for {log.tau.shape[1]} torques")
         tau = log.tau[block]
         yield JOINT_TORQUE, tau, names, JOINT_COLORS
         yield JOINT_TORQUE_RATIO, tau / log.tau_max, names, JOINT_COLORS

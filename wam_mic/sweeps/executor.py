@@ -154,8 +154,9 @@ class SweepReport:
     files: tuple[Path, ...] = ()
     """The results table and figures written."""
     removed: tuple[Path, ...] = ()
-    """The figure files an earlier call wrote (its ``sweep.json`` lists them) that this one
-    did not write again, so removed: they described an earlier table."""
+    """The files drawn from the table (figures, the frontier study's table) that an earlier
+    call wrote (its ``sweep.json`` lists them) and this one did not write again, so removed:
+    they described an earlier table."""
     first_result_s: float | None = None
     last_result_s: float | None = None
     """When the first and the last run returned, from the start of :attr:`elapsed_s`, [s]."""
@@ -599,7 +600,7 @@ def _execute(
         bar.close()
     elapsed = time.perf_counter() - started
     rows = table.rows(sweep, variants, runs_dir, inputs=planned.inputs)
-    # The table first: the earlier figures it supersedes are removed only once it is written.
+    # The table first: what was drawn from an earlier table goes only once it is written.
     written = list(table.write_table(rows, out_dir))
     if figures and stopped_by is None:
         written += write_figures(sweep, rows, out_dir / "figures")
@@ -608,8 +609,7 @@ def _execute(
 
         written += frontier.write_study(sweep, variants, rows, out_dir, figure=figures)
     drawn = set(_derived_names(written, out_dir))
-    stale = [name for name in _listed_derived(out_dir) if name not in drawn]
-    stale = [name for name in stale if _is_file(out_dir / name)]
+    stale = [n for n in _listed_derived(out_dir) if n not in drawn and _is_file(out_dir / n)]
     statuses = Counter(row["status"] for row in rows)
     failures = tuple(
         (row["variant"], row["hash"], row["status"], row.get("error") or "")
@@ -689,7 +689,7 @@ def _write_report(sweep: Sweep, report: SweepReport) -> None:
             try:
                 stale.unlink(missing_ok=True)
             except OSError as exc:
-                raise storage_error(exc, stale, "removing the stale") from None
+                raise storage_error(exc, stale, "removing") from None
         with contextlib.suppress(OSError):
             os.rmdir(report.out_dir / "figures")  # only if that left it empty
     write_text(path, json.dumps(facts, indent=2) + "\n")
