@@ -1,6 +1,7 @@
 """Sweeps and real processes: a pool worker killed with SIGKILL, a sweep stopped with
 SIGTERM, a dry run of an enormous sweep, a Ray address where nothing listens or nothing
-answers, two sweeps on one folder, and a TMPDIR too long for the worker server."""
+answers (and the probe that tells), two sweeps on one folder, and a TMPDIR too long for the
+worker server."""
 
 from __future__ import annotations
 
@@ -283,9 +284,11 @@ def test_a_sweep_on_a_folder_another_run_is_writing_exits_2_and_writes_nothing(t
 
 
 class SilentListener:
-    """A loopback TCP port that accepts connections and never says anything."""
+    """A loopback TCP port that accepts connections and never says anything, or answers each
+    with ``greeting`` (then stays silent), or closes each at once (``close_at_once``)."""
 
-    def __init__(self) -> None:
+    def __init__(self, greeting: bytes = b"", close_at_once: bool = False) -> None:
+        self.greeting, self.close_at_once = greeting, close_at_once
         self.server = socket.socket()
         self.server.bind(("127.0.0.1", 0))
         self.server.listen(16)
@@ -300,6 +303,11 @@ class SilentListener:
                 connection, _ = self.server.accept()
             except OSError:  # closed
                 return
+            if self.close_at_once:
+                connection.close()
+                continue
+            if self.greeting:
+                connection.sendall(self.greeting)
             self.held.append(connection)
 
     def close(self) -> None:
@@ -309,6 +317,8 @@ class SilentListener:
 
 
 def test_a_ray_address_that_answers_nothing_exits_2_with_one_line(tmp_path):
+    """The probe (the HTTP/2 preface) finds the port silent: exit 2 before Ray is imported,
+    within the 1 s ``WAM_MIC_RAY_CONNECT_TIMEOUT`` caps it to."""
     path = write_sweep(tmp_path, 'base = "base.toml"\n')
     listener = SilentListener()
     address = f"127.0.0.1:{listener.port}"
@@ -327,12 +337,79 @@ def test_a_ray_address_that_answers_nothing_exits_2_with_one_line(tmp_path):
         )
     finally:
         listener.close()
-    assert listener.held  # the probe, and Ray, connected
+    assert listener.held  # the probe connected
     assert done.returncode == 2, done.stderr
     assert done.stderr == (
-        f"wam-mic: error: --address {address}: no Ray cluster answered within 1 s\n"
+        f"wam-mic: error: --address {address}: no Ray cluster answered within 1 s (the port "
+        "accepts connections but sends no gRPC greeting); is it the head node's GCS port?\n"
     )
     assert not (tmp_path / "out").exists()  # Ray connects before the folder is claimed
+
+
+HTTP2_SETTINGS = bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])
+"""An empty HTTP/2 SETTINGS frame: a gRPC server's first words (RFC 9113, 3.4)."""
+
+
+@pytest.mark.parametrize(
+    ("listener", "says"),
+    [
+        (dict(), "no Ray cluster answered within 0.3 s (the port accepts connections but"),
+        (dict(close_at_once=True), "no Ray cluster there ("),  # closed, or reset
+        (dict(greeting=b"HTTP/1.1 400 Bad Request\r\n\r\n"), "answers, but not in HTTP/2"),
+        (dict(greeting=HTTP2_SETTINGS[:5]), "no Ray cluster answered within 0.3 s"),
+    ],
+    ids=["silent", "closes", "http1", "half a frame"],
+)
+def test_the_address_probe_refuses_a_port_that_is_no_grpc_server(listener, says):
+    from wam_mic.errors import InputError
+    from wam_mic.sweeps.executor import check_address
+
+    server = SilentListener(**listener)
+    address = f"127.0.0.1:{server.port}"
+    try:
+        start = time.monotonic()
+        with pytest.raises(InputError) as error:
+            check_address(address, timeout_s=0.3)
+        waited = time.monotonic() - start
+    finally:
+        server.close()
+    assert str(error.value).startswith(f"--address {address}: "), error.value
+    assert says in str(error.value), error.value
+    assert "\n" not in str(error.value)
+    assert waited < 10  # bounded by the timeout, not Ray's minutes of retries
+
+
+def test_the_address_probe_accepts_a_server_that_greets_in_http2():
+    from wam_mic.sweeps.executor import check_address
+
+    server = SilentListener(greeting=HTTP2_SETTINGS)
+    try:
+        check_address(f"127.0.0.1:{server.port}", timeout_s=5)
+        check_address(f"ray://127.0.0.1:{server.port}", timeout_s=5)
+    finally:
+        server.close()
+
+
+def test_the_connect_watchdog_ends_a_hung_connect_with_exit_2_and_one_line():
+    """Where the probe passed but ``ray.init`` never returns, the watchdog thread ends the
+    process after ``WAM_MIC_RAY_CONNECT_TIMEOUT``."""
+    code = (
+        "import time\n"
+        "from wam_mic.sweeps.executor import _connect_watchdog\n"
+        "with _connect_watchdog('head:6379'):\n"
+        "    time.sleep(60)\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env={**os.environ, "WAM_MIC_RAY_CONNECT_TIMEOUT": "0.5"},
+    )
+    assert done.returncode == 2, done.stderr
+    assert done.stderr == (
+        "wam-mic: error: --address head:6379: no Ray cluster answered within 0.5 s\n"
+    )
 
 
 @pytest.mark.skipif(

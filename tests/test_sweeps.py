@@ -462,6 +462,14 @@ def test_the_same_results_on_ray(small_sweep, tmp_path, local_ray):
     assert local_ray.is_initialized()  # a Ray it did not start is left running
 
 
+def test_the_address_probe_accepts_a_ray_head(local_ray):
+    """The probe (:func:`~wam_mic.sweeps.executor.check_address`) against a real Ray head's
+    GCS port, where ``--address`` points a sweep."""
+    from wam_mic.sweeps.executor import check_address
+
+    check_address(local_ray.get_runtime_context().gcs_address, timeout_s=5)
+
+
 def test_the_same_frontier_numbers_on_ray(tmp_path, local_ray):
     """The three runs of one policy and demonstration of the reduced frontier
     (tests/test_frontier.py) on Ray give the frontier row the local pool gave."""

@@ -10,10 +10,12 @@ Backends:
   its servers on loopback only, its dashboard and usage statistics off (unless Ray was
   imported and configured before); or an existing cluster (``address``, checked to answer
   before Ray is asked to connect: :func:`check_address`), whose nodes need wam_mic
-  installed. An address that accepts connections but where no Ray cluster answers ends the
-  process with exit 2 and one line after :data:`RAY_CONNECT_TIMEOUT_S` (Ray itself would
-  retry for many minutes). The demonstrations travel as bytes in Ray's object store, so the
-  workers need no shared file system. Ray runs a task again once if its worker dies.
+  installed. An address that accepts connections but sends no gRPC greeting is exit 2 in
+  one line within :data:`ADDRESS_TIMEOUT_S`; a gRPC server that greets but where Ray never
+  connects ends the process with exit 2 and one line after :data:`RAY_CONNECT_TIMEOUT_S`
+  (Ray itself would retry for many minutes). The demonstrations travel as bytes in Ray's
+  object store, so the workers need no shared file system. Ray runs a task again once if
+  its worker dies.
 
 Both run :func:`wam_mic.sweeps.worker.run_task` with one BLAS thread, so the results are the
 same whatever the backend and the number of workers.
@@ -101,7 +103,7 @@ removed, so an edited ``sweep.json`` cannot reach anything else."""
 
 ADDRESS_TIMEOUT_S = 5.0
 """How long :func:`check_address` waits for a Ray cluster's address to accept a
-connection, [s]."""
+connection and greet it, [s] (:data:`RAY_CONNECT_TIMEOUT_S` when that is shorter)."""
 
 RAY_CONNECT_TIMEOUT_ENV = "WAM_MIC_RAY_CONNECT_TIMEOUT"
 """The environment variable that sets :data:`RAY_CONNECT_TIMEOUT_S` (read at import)."""
@@ -232,7 +234,7 @@ def check_backend(backend: str, workers: int | None, address: str | None) -> Non
         if importlib.util.find_spec("ray") is None:
             raise InputError(f"--backend ray: Ray is not installed ({RAY_EXTRA})")
         if address is not None:
-            check_address(address)
+            check_address(address, min(ADDRESS_TIMEOUT_S, RAY_CONNECT_TIMEOUT_S))
 
 
 def parse_address(address: str) -> tuple[str, int] | None:
@@ -256,24 +258,53 @@ def parse_address(address: str) -> tuple[str, int] | None:
     return host, int(port)
 
 
+HTTP2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])
+"""An HTTP/2 client's connection preface and an empty SETTINGS frame (RFC 9113, 3.4): what
+a gRPC client sends first. A gRPC server (a Ray head's GCS, a Ray Client server) answers
+with a SETTINGS frame of its own."""
+
+
 def check_address(address: str, timeout_s: float = ADDRESS_TIMEOUT_S) -> None:
-    """Check that something accepts a TCP connection at a Ray cluster's ``address`` within
-    ``timeout_s`` [s] (see :func:`parse_address`), before Ray is asked to connect: Ray
-    itself retries an address where nothing answers for many minutes.
+    """Check that a gRPC server answers at a Ray cluster's ``address`` (see
+    :func:`parse_address`) within ``timeout_s`` [s], before Ray is asked to connect: Ray
+    itself retries an address where nothing answers for many minutes, or reports a port that
+    accepts connections and then says nothing as an authentication error.
+
+    The check opens one TCP connection, sends the HTTP/2 preface (:data:`HTTP2_PREFACE`)
+    and waits for the server's first frame header, a SETTINGS frame (type 4); it proves
+    the port speaks gRPC, not that it is Ray's.
 
     Raises:
-        InputError: a malformed address, an unknown host, or nothing answering.
+        InputError: a malformed address, an unknown host, nothing accepting connections, or
+            a peer that closes, stays silent for ``timeout_s`` or answers anything but
+            HTTP/2.
     """
     parsed = parse_address(address)
     if parsed is None:
         return
     host, port = parsed
+    deadline = time.monotonic() + timeout_s
+    answer = b""
+    connected = False
     try:
-        with socket.create_connection((host, port), timeout=timeout_s):
-            pass
+        with socket.create_connection((host, port), timeout=timeout_s) as connection:
+            connected = True
+            connection.sendall(HTTP2_PREFACE)
+            while len(answer) < 9:
+                connection.settimeout(max(deadline - time.monotonic(), 1e-3))
+                chunk = connection.recv(9 - len(answer))
+                if not chunk:
+                    break
+                answer += chunk
     except socket.gaierror as exc:
         raise InputError(f"--address {address}: unknown host {host!r} ({exc.strerror})") from None
     except TimeoutError:
+        if connected:
+            raise InputError(
+                f"--address {address}: no Ray cluster answered within {timeout_s:g} s (the "
+                "port accepts connections but sends no gRPC greeting); is it the head "
+                "node's GCS port?"
+            ) from None
         raise InputError(
             f"--address {address}: nothing answered within {timeout_s:g} s; is the Ray "
             "cluster up (`ray start --head`) and the port open?"
@@ -284,6 +315,16 @@ def check_address(address: str, timeout_s: float = ADDRESS_TIMEOUT_S) -> None:
             f"--address {address}: no Ray cluster there ({reason}); start one with "
             "`ray start --head`, or check the address"
         ) from None
+    if len(answer) < 9:
+        raise InputError(
+            f"--address {address}: no Ray cluster there (the port closed the connection "
+            "without a gRPC greeting); check the address"
+        )
+    if answer[3] != 4:
+        raise InputError(
+            f"--address {address}: no Ray cluster there (the port answers, but not in "
+            "HTTP/2, which Ray's gRPC speaks); check the address"
+        )
 
 
 @functools.cache
