@@ -15,7 +15,8 @@ from threadpoolctl import threadpool_limits
 
 from wam_mic.errors import InputError, NotFittedError, NotSPDError
 from wam_mic.gains.lqr import double_integrator
-from wam_mic.learning.gmm import Conditioner, GaussianMixture, GMMInit
+from wam_mic.learning.gmm import Conditioner, GaussianMixture
+from wam_mic.learning.hyperparameters import GMMInit
 from wam_mic.policy.command import ImpedanceCommand
 from wam_mic.policy.gmr_mic import GMRPolicy
 

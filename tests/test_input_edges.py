@@ -32,10 +32,10 @@ from wam_mic.experiments.scenario import (
     run_duration,
 )
 from wam_mic.gains.lqr import LQRSolver
-from wam_mic.learning.gp import LENGTH_SCALE_RANGE, GaussianProcess
+from wam_mic.learning.gp import GaussianProcess
+from wam_mic.learning.hyperparameters import LENGTH_SCALE_RANGE
 from wam_mic.policy.command import ImpedanceCommand
-from wam_mic.policy.gmr_mic import GMRParameters
-from wam_mic.policy.uncertainty_aware import UncertaintyAwareParameters, lambda_R_min
+from wam_mic.policy.parameters import GMRParameters, UncertaintyAwareParameters, lambda_R_min
 from wam_mic.sim.playback import HandPlayback
 from wam_mic.sim.pointmass import simulate_pointmass
 

@@ -139,3 +139,29 @@ def test_import_wam_mic_loads_none_of_the_heavy_libraries_until_a_name_is_used()
         assert "no_such_name" in str(exc)
     else:
         raise AssertionError("wam_mic.no_such_name did not raise AttributeError")
+
+
+def test_bad_input_and_listing_load_neither_the_simulation_nor_the_review():
+    """``wam-mic run`` checks the scenario and its options, and ``wam-mic list`` reads the
+    scenarios, before anything heavy is imported: the scenario's tables are the parameter
+    classes (:mod:`wam_mic.policy.parameters`, :mod:`wam_mic.learning.hyperparameters`), not
+    the learners, so no numba kernel, SciPy solver, MuJoCo, Pinocchio, matplotlib or Rerun
+    loads for a one-line error."""
+    import subprocess
+    import sys
+
+    heavy = ("scipy", "numba", "sklearn", "mujoco", "pinocchio", "matplotlib", "rerun")
+    code = (
+        "import contextlib, io, sys\n"
+        "from wam_mic.cli import main\n"
+        "with contextlib.redirect_stderr(io.StringIO()) as err:\n"
+        "    codes = [main(['run', 'no_such_scenario']),\n"
+        "             main(['run', 'transport', '--rate', '1e9']),\n"
+        "             main(['sweep', 'frontier', '--workers', '0'])]\n"
+        "with contextlib.redirect_stdout(io.StringIO()):\n"
+        "    codes.append(main(['list']))\n"
+        "assert codes == [2, 2, 2, 0], (codes, err.getvalue())\n"
+        f"loaded = [m for m in {heavy!r} if m in sys.modules]\n"
+        "assert not loaded, loaded\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)

@@ -13,7 +13,8 @@ from wam_mic import _reuse
 from wam_mic.errors import InputError
 from wam_mic.experiments import run
 from wam_mic.experiments.scenario import load_scenario
-from wam_mic.learning.gmm import GaussianMixture, GMMInit
+from wam_mic.learning.gmm import GaussianMixture
+from wam_mic.learning.hyperparameters import GMMInit
 from wam_mic.sweeps import worker
 from wam_mic.sweeps.executor import demonstration_bundle
 from wam_mic.sweeps.spec import iter_variants, load_sweep

@@ -139,11 +139,10 @@ def _say(message: str) -> None:
 
 
 def _run(args) -> int:
-    from wam_mic.experiments import load_scenario, run, write_outputs
-    from wam_mic.experiments.runner import MAX_TICKS
-    from wam_mic.review import stream, write_figures, write_recording, write_video
-    from wam_mic.storage import OutputFolder
+    from wam_mic.experiments.scenario import load_scenario
 
+    # The scenario and the options are checked before the simulation, the recording and the
+    # figures are imported: bad input is one line within a fraction of a second.
     scenario = load_scenario(args.scenario)
     if args.seed is not None:
         from wam_mic._validate import seed as check_seed
@@ -163,6 +162,11 @@ def _run(args) -> int:
 
         if importlib.util.find_spec("imageio_ffmpeg") is None:
             raise InputError("--video: needs the video extra (pip install 'wam_mic[video]')")
+    from wam_mic.experiments import run, write_outputs
+    from wam_mic.experiments.runner import MAX_TICKS
+    from wam_mic.review import stream, write_figures, write_recording, write_video
+    from wam_mic.storage import OutputFolder
+
     out_dir = args.out or Path("runs") / scenario.name
     one_scene: contextlib.AbstractContextManager[None] = contextlib.nullcontext()
     if scenario.plant.kind == "arm":

@@ -26,10 +26,9 @@ from wam_mic.assets import SCENARIOS_ENV, bundled_dir, portable_path, resolve_pa
 from wam_mic.demos.format import demonstration_duration
 from wam_mic.demos.synthetic import DEMONSTRATED_POINT
 from wam_mic.errors import InputError
-from wam_mic.learning.gp import Method
-from wam_mic.policy.gmr_mic import N_COMPONENTS, GMRParameters
+from wam_mic.learning.hyperparameters import Method
+from wam_mic.policy.parameters import N_COMPONENTS, GMRParameters, UncertaintyAwareParameters
 from wam_mic.policy.plugin import entry_file
-from wam_mic.policy.uncertainty_aware import UncertaintyAwareParameters
 from wam_mic.safety.passivity import SafetyConfig
 from wam_mic.sensing.tracker import Tracker
 from wam_mic.sim.hand import HandImpedance
@@ -143,7 +142,7 @@ class PolicyConfig(UncertaintyAwareParameters):
     field's range (:meth:`~wam_mic.policy.UncertaintyAwareParameters.check_fields`); the
     bounds that join fields, or tables, are checked with the whole scenario: ``lambda_R``
     above :func:`lambda_R_min_for_tick` on a unit-mass plant, then at least
-    :func:`~wam_mic.policy.uncertainty_aware.lambda_R_min` (:meth:`gp_parameters`).
+    :func:`~wam_mic.policy.parameters.lambda_R_min` (:meth:`gp_parameters`).
     """
 
     kind: Literal["gp", "gmm", "constant", "variance_threshold", "python"] = "gp"
@@ -157,7 +156,7 @@ class PolicyConfig(UncertaintyAwareParameters):
     """How the GP predicts: ``"low_rank"`` a pivoted-Cholesky factor on the demonstrated
     inputs that matter to 1e-12 of the signal variance (exactly the prior far away);
     ``"exact"`` the full GP (cubic fit, a query quadratic in the data), the paper's and the
-    library's default (:data:`~wam_mic.learning.gp.METHOD`). A scenario defaults to
+    library's default (:data:`~wam_mic.learning.hyperparameters.METHOD`). A scenario defaults to
     ``"low_rank"``, the one default it does not take from the library, because a query
     must fit in the loop's tick with all five demonstrations, where the exact GP's does not
     (``benchmarks/``); the accuracy bound is stated in :mod:`wam_mic.learning.gp`."""

@@ -9,13 +9,14 @@ from typing import TYPE_CHECKING
 from wam_mic._lazy import lazy_exports
 
 if TYPE_CHECKING:
-    from wam_mic.learning.gmm import Conditional, Conditioner, GaussianMixture, GMMInit
+    from wam_mic.learning.gmm import Conditional, Conditioner, GaussianMixture
     from wam_mic.learning.gp import GaussianProcess, GPFitResult
+    from wam_mic.learning.hyperparameters import GMMInit
 
 _LAZY = {
     "Conditional": "wam_mic.learning.gmm",
     "Conditioner": "wam_mic.learning.gmm",
-    "GMMInit": "wam_mic.learning.gmm",
+    "GMMInit": "wam_mic.learning.hyperparameters",
     "GaussianMixture": "wam_mic.learning.gmm",
     "GPFitResult": "wam_mic.learning.gp",
     "GaussianProcess": "wam_mic.learning.gp",

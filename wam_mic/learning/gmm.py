@@ -6,7 +6,6 @@ import operator
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from enum import Enum
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -17,24 +16,12 @@ from wam_mic._validate import finite_array, positive_scalar, spd_matrix
 from wam_mic.errors import InputError
 from wam_mic.learning.gaussian import log_joint
 from wam_mic.learning.gmr import Conditional, Conditioner, check_indices
+from wam_mic.learning.hyperparameters import GMMInit
 
 # Added to every component's effective sample count in the M-step, as scikit-learn does, so a
 # component that loses all responsibility divides by a tiny number instead of by zero.
 _NK_FLOOR = 10.0 * np.finfo(float).eps
 _WEIGHT_SUM_TOL = 1e-8
-
-
-class GMMInit(Enum):
-    """How EM is started: a hard partition of the samples, turned into the initial weights,
-    means and covariances by one M-step (:meth:`GaussianMixture.initial`)."""
-
-    KMEANS_PLUSPLUS = "kmeans++"
-    """k-means clusters: scikit-learn's ``KMeans`` (one run of k-means++ seeding, then Lloyd
-    iterations to convergence). The only initialisation that uses ``seed``."""
-    TIME_BASED = "time_based"
-    """Calinon's time-based seeding: each sequence of consecutive samples (see ``lengths``) is
-    cut into ``n_components`` segments of equal duration, and segment ``k`` of every sequence
-    seeds component ``k``. Deterministic (``seed`` is unused); suited to trajectories."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -113,8 +100,9 @@ class GaussianMixture:
         reg_covar: float = 1e-6,
         seed: int | np.random.Generator | None = None,
     ) -> GaussianMixture:
-        """The mixture EM starts from: a hard partition of ``X`` (see :class:`GMMInit`) turned
-        into weights, means and covariances (+ ``reg_covar`` on the diagonal) by one M-step.
+        """The mixture EM starts from: a hard partition of ``X`` (see
+        :class:`~wam_mic.learning.hyperparameters.GMMInit`) turned into weights, means and
+        covariances (+ ``reg_covar`` on the diagonal) by one M-step.
 
         Arguments as for :meth:`fit`. The result has ``n_iter`` = 0 and ``log_likelihood`` the
         mean log-likelihood of ``X`` under it.
@@ -158,7 +146,7 @@ class GaussianMixture:
         Args:
             X: data, shape (N, D), N >= n_components and N >= 2.
             n_components: number of components ``K`` >= 1.
-            init: the start, :class:`GMMInit`.
+            init: the start, :class:`~wam_mic.learning.hyperparameters.GMMInit`.
             lengths: for ``GMMInit.TIME_BASED``, the lengths of the consecutive sequences
                 (demonstrations) that make up ``X``, summing to N; None for one sequence.
             reg_covar: > 0, added to the diagonal of every covariance estimate, the start's

@@ -25,7 +25,6 @@ them again.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal, cast
 
@@ -34,85 +33,23 @@ import scipy.linalg
 from numpy.typing import ArrayLike
 from scipy.spatial.distance import cdist
 
-from wam_mic._validate import DBL_EPS, DBL_MAX, DBL_MIN, finite_array, in_range, positive_scalar
+from wam_mic._validate import finite_array, positive_scalar
 from wam_mic.errors import InputError, NotFittedError
+from wam_mic.learning.hyperparameters import (
+    LENGTH_SCALE,
+    METHOD,
+    NOISE_VARIANCE,
+    SIGNAL_VARIANCE,
+    VARIANCE_FLOOR,
+    Method,
+    check_hyperparameters,
+)
 from wam_mic.learning.low_rank import LowRankPosterior
 
 if TYPE_CHECKING:
     import scipy.optimize
 
 MeanKind = Literal["zero", "constant"]
-Method = Literal["exact", "low_rank"]
-
-LENGTH_SCALE = 0.1
-"""Default kernel length scale ``l`` of Eq. (5), [m]: the paper's (Sec. IV-A)."""
-SIGNAL_VARIANCE = 0.1
-"""Default kernel variance ``epsilon_f^2`` of Eq. (5), the variance far from the data: the
-paper's (Sec. IV-A)."""
-NOISE_VARIANCE = 1e-3
-"""Default observation noise variance ``epsilon_n^2``: the paper's (Sec. IV-A)."""
-METHOD: Method = "exact"
-"""Default conditioning: the exact GP of Eq. (6)-(7), the paper's."""
-
-VARIANCE_FLOOR = 1e-12
-"""The predictive variance is floored at ``VARIANCE_FLOOR * signal_variance`` against
-round-off, so that its inverse (the policy's ``Q``, Eq. 9) stays finite."""
-
-LENGTH_SCALE_RANGE = (math.sqrt(DBL_MIN), math.sqrt(DBL_MAX))
-"""Admissible ``length_scale``, [input units]: 1.5e-154 to 1.3e154, where its square, by
-which the kernel of Eq. (5) divides every squared distance, is a normal double. Below, the
-square is subnormal (fewer digits) and, under 2.2e-162, 0: the kernel is 0 / 0 = NaN at zero
-distance and the fit fails. Above, the square overflows (Python's ``**`` raises)."""
-
-SIGNAL_VARIANCE_MIN = DBL_MIN / VARIANCE_FLOOR
-"""Least ``signal_variance``, 2.2e-296: the floored variance ``VARIANCE_FLOOR *
-signal_variance`` is then a normal double, so its inverse, the policy's ``Q`` of Eq. (9), is
-finite (below, ``1 / variance`` overflows to inf and so do the gains)."""
-
-NOISE_RELATIVE_MIN = DBL_EPS
-"""Least ``noise_variance / signal_variance``, 2.2e-16: below, ``signal_variance +
-noise_variance`` rounds to ``signal_variance``, the noise vanishes from the diagonal of the
-training covariance, and that is the kernel matrix alone, singular to round-off for densely
-sampled inputs. (Above the bound the Cholesky factorisation may still fail for data whose
-kernel matrix is closer to singular than the noise: :meth:`GaussianProcess.fit` then raises
-an :class:`InputError` naming ``noise_variance``.)"""
-
-
-def check_hyperparameters(length_scale: float, signal_variance: float, noise_variance: float):
-    """Raise :class:`InputError` naming the field unless the kernel hyperparameters are
-    positive, finite and within the float64 bounds :data:`LENGTH_SCALE_RANGE`,
-    :data:`SIGNAL_VARIANCE_MIN` and :data:`NOISE_RELATIVE_MIN`; return them as floats."""
-    length_scale = positive_scalar(length_scale, "length_scale")
-    signal_variance = positive_scalar(signal_variance, "signal_variance")
-    noise_variance = positive_scalar(noise_variance, "noise_variance")
-    in_range(
-        length_scale,
-        "length_scale",
-        *LENGTH_SCALE_RANGE,
-        "where length_scale**2, the kernel's divisor, is a normal double",
-    )
-    in_range(
-        signal_variance,
-        "signal_variance",
-        SIGNAL_VARIANCE_MIN,
-        DBL_MAX,
-        "where the floored variance 1e-12 signal_variance has a finite inverse",
-    )
-    noise_min = NOISE_RELATIVE_MIN * signal_variance
-    if noise_variance < noise_min:
-        raise InputError(
-            f"noise_variance: {noise_variance!r} is below {noise_min:.3g}, 2.2e-16 "
-            f"signal_variance, under which it vanishes beside signal_variance = "
-            f"{signal_variance:g} on the diagonal of the training covariance"
-        )
-    if not math.isfinite(signal_variance + noise_variance):
-        raise InputError(
-            "noise_variance: signal_variance + noise_variance, the diagonal of the training "
-            f"covariance, overflows ({signal_variance:g} + {noise_variance:g})"
-        )
-    return length_scale, signal_variance, noise_variance
-
-
 # Bounds of the hyperparameter search, in the hyperparameters' own units (within the
 # admissible bounds above).
 _BOUNDS = {
@@ -162,11 +99,12 @@ class GaussianProcess:
     The predictive variance far from the data tends to ``signal_variance`` whatever the mean.
 
     Args:
-        length_scale: ``l`` > 0, [input units], within :data:`LENGTH_SCALE_RANGE`.
+        length_scale: ``l`` > 0, [input units], within
+            :data:`~wam_mic.learning.hyperparameters.LENGTH_SCALE_RANGE`.
         signal_variance: ``epsilon_f^2`` > 0, [output units^2], at least
-            :data:`SIGNAL_VARIANCE_MIN`.
+            :data:`~wam_mic.learning.hyperparameters.SIGNAL_VARIANCE_MIN`.
         noise_variance: ``epsilon_n^2`` > 0, [output units^2], at least
-            :data:`NOISE_RELATIVE_MIN` ``* signal_variance``.
+            :data:`~wam_mic.learning.hyperparameters.NOISE_RELATIVE_MIN` ``* signal_variance``.
         mean: ``"zero"``, ``"constant"`` or a fixed prior mean of shape (D_out,).
         method: ``"exact"`` or ``"low_rank"`` (see the module docstring).
         low_rank_tolerance: ``"low_rank"`` only: the largest residual variance of the
@@ -392,8 +330,8 @@ class GaussianProcess:
             ``(mean, variance)``: shapes (D_out,) each for one query, (M, D_out) each for a
             batch. The variance excludes the observation noise (it is that of ``f``, not of a
             new noisy observation), is the same for every output, and is floored at
-            :data:`VARIANCE_FLOOR` ``* signal_variance`` against round-off so that its
-            inverse stays finite.
+            :data:`~wam_mic.learning.hyperparameters.VARIANCE_FLOOR` ``* signal_variance``
+            against round-off so that its inverse stays finite.
         """
         self._require_fitted()
         assert self._X is not None

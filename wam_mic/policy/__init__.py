@@ -10,20 +10,18 @@ from wam_mic._lazy import lazy_exports
 
 if TYPE_CHECKING:
     from wam_mic.policy.command import FIELD_NAMES, ImpedanceCommand
-    from wam_mic.policy.gmr_mic import GMRParameters, GMRPolicy
+    from wam_mic.policy.gmr_mic import GMRPolicy
+    from wam_mic.policy.parameters import GMRParameters, UncertaintyAwareParameters
     from wam_mic.policy.protocol import Policy
-    from wam_mic.policy.uncertainty_aware import (
-        UncertaintyAwareParameters,
-        UncertaintyAwarePolicy,
-    )
+    from wam_mic.policy.uncertainty_aware import UncertaintyAwarePolicy
 
 _LAZY = {
     "FIELD_NAMES": "wam_mic.policy.command",
     "ImpedanceCommand": "wam_mic.policy.command",
-    "GMRParameters": "wam_mic.policy.gmr_mic",
+    "GMRParameters": "wam_mic.policy.parameters",
     "GMRPolicy": "wam_mic.policy.gmr_mic",
     "Policy": "wam_mic.policy.protocol",
-    "UncertaintyAwareParameters": "wam_mic.policy.uncertainty_aware",
+    "UncertaintyAwareParameters": "wam_mic.policy.parameters",
     "UncertaintyAwarePolicy": "wam_mic.policy.uncertainty_aware",
 }
 

@@ -3,71 +3,18 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg import lapack
 
-from wam_mic._validate import DBL_MAX, DBL_MIN, finite_array, positive_scalar, spd_matrix
+from wam_mic._validate import finite_array, spd_matrix
 from wam_mic.errors import InputError, NotFittedError
 from wam_mic.gains.lqr import N_DOF, LQRSolver, lqr_gains
-from wam_mic.learning.gmm import Conditioner, GaussianMixture, GMMInit
+from wam_mic.learning.gmm import Conditioner, GaussianMixture
 from wam_mic.policy.command import ImpedanceCommand
-from wam_mic.policy.uncertainty_aware import LAMBDA_E, LAMBDA_R
-
-N_COMPONENTS = 4
-"""Default number of GMM components: the paper's, for five demonstrations (Sec. IV-D)."""
-
-
-@dataclass(frozen=True)
-class GMRParameters:
-    """Hyperparameters of :class:`GMRPolicy`."""
-
-    lambda_R: float = LAMBDA_R
-    """Effort weight ``lambda_R`` of Eq. (11), [s^2], used only for the default ``R`` and for
-    the reported ``energy``."""
-    lambda_E: float = LAMBDA_E
-    """Energy regulariser ``lambda_E`` of Eq. (11), [m^2/s^2], used only for the default
-    ``R``."""
-    reg_covar: float = 1e-6
-    """Added to the diagonal of every GMM covariance (joint-space units squared: [m^2] for
-    hand and EE positions, [m^2/s^2] for velocities). It bounds the conditional covariance
-    ``Sigma`` from below by ``reg_covar I``, hence ``Q = Sigma^-1`` from above by
-    ``I / reg_covar``."""
-    tol: float = 1e-6
-    """EM convergence threshold on the mean log-likelihood per sample, [nats]."""
-    max_iter: int = 500
-    """Maximum number of EM iterations."""
-    init: GMMInit = GMMInit.TIME_BASED
-    """EM seeding: by default each demonstration is cut into ``n_components`` phases of equal
-    duration (Calinon's time-based initialisation); ``GMMInit.KMEANS_PLUSPLUS`` uses the
-    seed."""
-
-    def __post_init__(self) -> None:
-        """Check every field. ``reg_covar`` is at least ``DBL_MIN`` (2.2e-308), so that
-        ``Q``'s bound ``1 / reg_covar`` is finite; ``lambda_R`` is at least ``lambda_E /
-        (reg_covar DBL_MAX)``, under which the default ``R``'s squared stiffness at rest,
-        ``q / r <= lambda_E / (reg_covar lambda_R)``, can overflow."""
-        for name in ("lambda_R", "lambda_E", "reg_covar", "tol"):
-            positive_scalar(getattr(self, name), name)
-        if self.reg_covar < DBL_MIN:
-            raise InputError(
-                f"reg_covar: {self.reg_covar!r} is below {DBL_MIN:.3g}, under which "
-                "1 / reg_covar, the bound of Q, overflows"
-            )
-        least = self.lambda_E * ((1.0 / self.reg_covar) / DBL_MAX)
-        if self.lambda_R < least:
-            raise InputError(
-                f"lambda_R: {self.lambda_R!r} is below {least:.3g} s^2, under which the "
-                "stiffness at rest, sqrt(lambda_E / (reg_covar lambda_R)), can overflow "
-                f"(lambda_E = {self.lambda_E:g}, reg_covar = {self.reg_covar:g})"
-            )
-        if not isinstance(self.max_iter, int) or self.max_iter < 1:
-            raise InputError(f"max_iter: expected an integer >= 1, got {self.max_iter!r}")
-        if not isinstance(self.init, GMMInit):
-            raise InputError(f"init: expected a GMMInit, got {self.init!r}")
+from wam_mic.policy.parameters import N_COMPONENTS, GMRParameters
 
 
 class _PerTick(NamedTuple):

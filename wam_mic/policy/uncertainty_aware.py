@@ -3,114 +3,21 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from wam_mic._jit import FLOAT, IN_1D, NONE, OUT_1D, OUT_3D, kernel
-from wam_mic._validate import DBL_MAX, finite_array, positive_scalar
+from wam_mic._validate import finite_array
 from wam_mic.errors import InputError, NotFittedError
 from wam_mic.gains.lqr import lqr_gains_diagonal
 from wam_mic.learning.gp import (
-    LENGTH_SCALE,
-    METHOD,
-    NOISE_VARIANCE,
-    SIGNAL_VARIANCE,
-    VARIANCE_FLOOR,
     GaussianProcess,
     GPFitResult,
-    Method,
-    check_hyperparameters,
 )
 from wam_mic.policy.command import ImpedanceCommand
-
-PriorMean = Literal["centroid", "zero", "constant"]
-
-LAMBDA_R = 0.1
-"""Default effort weight ``lambda_R`` of Eq. (11), [s^2]: the paper's (Sec. IV-A)."""
-LAMBDA_E = 1e-4
-"""Default energy regulariser ``lambda_E`` of Eq. (11), [m^2/s^2]: the paper's (Sec. IV-A)."""
-
-
-def lambda_R_min(lambda_E: float, signal_variance: float) -> float:
-    """The least ``lambda_R`` [s^2] whose gains are finite doubles wherever the GP predicts
-    rest.
-
-    The policy's squared stiffness per axis is ``k_P^2 = q / r = q E / lambda_R`` (Eq. 9,
-    11 and the closed-form LQR), with ``q = 1 / variance`` at most ``1 / (VARIANCE_FLOOR
-    signal_variance)`` (the GP's variance floor, reached where it is certain) and
-    ``E = xd_des^2 + lambda_E``, ``lambda_E`` at rest. ``k_P^2`` there is at most
-    ``DBL_MAX`` iff ``lambda_R >= lambda_E q_max / DBL_MAX``; below, the gains overflow to
-    inf. (At a predicted speed the energy, hence the bound, is larger: the data decide it.)
-    """
-    q_max = 1.0 / (VARIANCE_FLOOR * signal_variance)
-    return lambda_E * (q_max / DBL_MAX)
-
-
-@dataclass(frozen=True)
-class UncertaintyAwareParameters:
-    """Hyperparameters of :class:`UncertaintyAwarePolicy`; defaults are the paper's (Sec. IV-A)."""
-
-    lambda_R: float = LAMBDA_R
-    """Overall effort weight of Eq. (11), [s^2] (``R = lambda_R E^-1`` [s^4/m^2] with ``E``
-    [m^2/s^2]); at least :func:`lambda_R_min`."""
-    lambda_E: float = LAMBDA_E
-    """Energy regulariser of Eq. (11), [m^2/s^2]: the energy assumed where no motion is
-    predicted."""
-    length_scale: float = LENGTH_SCALE
-    """GP kernel length scale ``l`` of Eq. (5), [m] (of the input, the human hand position)."""
-    signal_variance: float = SIGNAL_VARIANCE
-    """GP kernel variance ``epsilon_f^2`` of Eq. (5): the variance far from the data."""
-    noise_variance: float = NOISE_VARIANCE
-    """GP observation noise ``epsilon_n^2``."""
-    mean: PriorMean = "centroid"
-    """GP prior mean, what ``x_des`` and ``xd_des`` return to far from the demonstrations:
-    ``"centroid"`` (default) the mean demonstrated EE position and zero velocity, so an
-    unsure robot drifts softly towards the middle of its demonstrated workspace and comes to
-    rest; ``"zero"`` the paper's zero-mean GP (``x_des`` -> the task-frame origin, the
-    shoulder, far away); ``"constant"`` the mean demonstrated position and velocity."""
-    gp_method: Method = METHOD
-    """How the GP is conditioned (:class:`~wam_mic.learning.GaussianProcess` ``method``):
-    ``"exact"`` (default) the exact GP of Eq. (6)-(7), O(T^3) to fit and O(T^2) a query;
-    ``"low_rank"`` its pivoted-Cholesky (Nyström) approximation, O(T m^2) to fit and O(m^2)
-    a query, which keeps ``K_P`` and ``K_V`` within 1 % of the exact GP's at the
-    demonstrated samples and the probe points and returns exactly the far-field prior
-    (``benchmarks/speed.py`` measures both, ``docs/performance.md`` lists the figures)."""
-
-    def __post_init__(self) -> None:
-        """Check every field (:meth:`check_fields`) and ``lambda_R`` at least
-        :func:`lambda_R_min` (:meth:`check_lambda_R`)."""
-        self.check_fields()
-        self.check_lambda_R()
-
-    def check_fields(self) -> None:
-        """Raise :class:`~wam_mic.errors.InputError` naming the field unless each field is in
-        its own range: ``lambda_R``, ``lambda_E`` finite and > 0, the GP's hyperparameters
-        within the float64 bounds of :func:`~wam_mic.learning.gp.check_hyperparameters`,
-        ``mean`` and ``gp_method`` one of their choices."""
-        positive_scalar(self.lambda_R, "lambda_R")
-        positive_scalar(self.lambda_E, "lambda_E")
-        check_hyperparameters(self.length_scale, self.signal_variance, self.noise_variance)
-        if self.mean not in ("centroid", "zero", "constant"):
-            raise InputError(f"mean: expected 'centroid', 'zero' or 'constant', got {self.mean!r}")
-        if self.gp_method not in ("exact", "low_rank"):
-            raise InputError(f"gp_method: expected 'exact' or 'low_rank', got {self.gp_method!r}")
-
-    def check_lambda_R(self) -> None:
-        """Raise :class:`~wam_mic.errors.InputError` naming ``lambda_R`` if it is below
-        :func:`lambda_R_min` (the fields in range: :meth:`check_fields` first)."""
-        lambda_R, lambda_E = float(self.lambda_R), float(self.lambda_E)
-        signal_variance = float(self.signal_variance)
-        least = lambda_R_min(lambda_E, signal_variance)
-        if lambda_R < least:
-            raise InputError(
-                f"lambda_R: {lambda_R!r} is below {least:.3g} s^2, under which the stiffness "
-                "where the GP predicts rest at its variance floor, sqrt(lambda_E / (1e-12 "
-                f"signal_variance lambda_R)), overflows (lambda_E = {lambda_E:g}, "
-                f"signal_variance = {signal_variance:g})"
-            )
+from wam_mic.policy.parameters import UncertaintyAwareParameters
 
 
 class UncertaintyAwarePolicy:
