@@ -35,7 +35,7 @@ pytestmark = pytest.mark.skipif(
 
 PROCESS_TIMEOUT = 120.0
 """Longest wait for one wam-mic process [s]: generous for a slow CI machine (a run here
-simulates the unit-mass transport and writes its figures and recording)."""
+simulates 4 s of the unit-mass transport and writes its figures and recording)."""
 
 
 def _tree(folder: Path) -> dict[str, bytes]:
@@ -65,12 +65,33 @@ def _wam_mic(*args: str, limit: int | None = None) -> subprocess.CompletedProces
     )
 
 
+SCENARIO = """\
+# The unit-mass transport (the default scenario) cut to 4 s, without the GMM baseline: what a
+# run writes (its summary, scenario, three figures and recording), at a fraction of the cost.
+description = "tests/test_full_disk.py: the unit-mass transport, 4 s"
+duration = 4.0
+
+[uncertainty]
+compare_baseline = false
+"""
+"""The scenario every process here runs. Its recording (4 s at 100 Hz) is larger than any
+other file, and its figures larger than its summary, as the limits below need."""
+
+
 @pytest.fixture(scope="module")
-def previous(tmp_path_factory) -> Path:
-    """A whole unit-mass run, written without a limit (which also fills the caches that a
-    limited process would otherwise write: numba's, matplotlib's)."""
+def scenario(tmp_path_factory) -> str:
+    """:data:`SCENARIO`'s file."""
+    path = tmp_path_factory.mktemp("scenario") / "transport_4s.toml"
+    path.write_text(SCENARIO)
+    return str(path)
+
+
+@pytest.fixture(scope="module")
+def previous(scenario, tmp_path_factory) -> Path:
+    """A whole run, written without a limit (which also fills the caches that a limited
+    process would otherwise write: numba's, matplotlib's)."""
     out = tmp_path_factory.mktemp("previous") / "run"
-    done = _wam_mic("run", "transport_unit_mass", "--out", str(out))
+    done = _wam_mic("run", scenario, "--out", str(out))
     assert done.returncode == 0, done.stderr
     return out
 
@@ -101,33 +122,33 @@ def _sizes(folder: Path) -> dict[str, int]:
     return {name: len(data) for name, data in _tree(folder).items()}
 
 
-def test_a_full_disk_on_the_recording_is_exit_1_and_nothing_hangs(out):
+def test_a_full_disk_on_the_recording_is_exit_1_and_nothing_hangs(out, scenario):
     sizes = _sizes(out)
     others = max(size for name, size in sizes.items() if name != "recording.rrd")
     assert others < sizes["recording.rrd"]
     limit = (others + sizes["recording.rrd"]) // 2  # everything else fits; the recording not
     before = _tree(out)
-    done = _wam_mic("run", "transport_unit_mass", "--out", str(out), limit=limit)
+    done = _wam_mic("run", scenario, "--out", str(out), limit=limit)
     _assert_refused(done, out, before, "recording.rrd")
 
 
-def test_a_full_disk_on_summary_json_is_exit_1(out):
+def test_a_full_disk_on_summary_json_is_exit_1(out, scenario):
     sizes = _sizes(out)
     assert sizes["scenario.toml"] < sizes["summary.json"]
     limit = (sizes["scenario.toml"] + sizes["summary.json"]) // 2  # scenario.toml, first, fits
     before = _tree(out)
-    done = _wam_mic("run", "transport_unit_mass", "--out", str(out), limit=limit)
+    done = _wam_mic("run", scenario, "--out", str(out), limit=limit)
     _assert_refused(done, out, before, "summary.json")
 
 
-def test_a_full_disk_on_a_figure_is_exit_1(out):
+def test_a_full_disk_on_a_figure_is_exit_1(out, scenario):
     sizes = _sizes(out)
     figures = [name for name in sizes if name.startswith("figures/")]
     written_before = max(sizes["summary.json"], sizes["scenario.toml"])
     assert figures and written_before < min(sizes[name] for name in figures)
     limit = (written_before + min(sizes[name] for name in figures)) // 2  # no figure fits
     before = _tree(out)
-    done = _wam_mic("run", "transport_unit_mass", "--out", str(out), limit=limit)
+    done = _wam_mic("run", scenario, "--out", str(out), limit=limit)
     named = re.search(r"/(figures/[^/]+\.png)$", done.stderr.strip())
     assert named is not None and named[1] in figures, done.stderr
     _assert_refused(done, out, before, named[1])

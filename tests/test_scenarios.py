@@ -304,11 +304,15 @@ def test_the_claims_hold_on_every_bundled_demonstration(arm, index):
     from wam_mic.experiments import metrics, run
     from wam_mic.experiments.runner import gmm_policy, gp_policy, probe_points
 
-    transport = run(_on_demonstration(transport_name, index))
+    # No unperturbed twins: no claim reads one (each push is read against its own
+    # counterfactual), and the summary is the same without (test_frontier.py checks that).
+    transport = run(_on_demonstration(transport_name, index), unperturbed=False)
     _assert_transport_claims(transport)  # (a), (b)
 
     perturbation = _on_demonstration(perturbation_name, index)
-    pushed = run(dataclasses.replace(perturbation, duration=6.6))  # the carry's push + 1.05 s
+    pushed = run(  # the carry's push + 1.05 s
+        dataclasses.replace(perturbation, duration=6.6), unperturbed=False
+    )
     _assert_push_claims(pushed.summary)  # (c)
 
     scenario = _on_demonstration(probed_name, index)

@@ -29,9 +29,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from wam_mic.errors import InputError
-from wam_mic.review.blueprints import blueprint
 from wam_mic.review.entities import DEFAULT_RATE
-from wam_mic.review.recording import log_run, log_video, new_recording, run_scene
 from wam_mic.sim.gl import has_display
 from wam_mic.storage import write_text
 
@@ -345,6 +343,10 @@ def stream(
     Returns:
         The viewer sent to (``None`` when ``url`` was given).
     """
+    # Imported here: showing a file (view, serve) needs neither the run's types nor Rerun's SDK.
+    from wam_mic.review.blueprints import blueprint
+    from wam_mic.review.recording import log_run, log_video, new_recording, run_scene
+
     if url is None:
         viewer = viewer or spawn_viewer()
         url = viewer.grpc_url
