@@ -390,6 +390,25 @@ def test_the_address_probe_accepts_a_server_that_greets_in_http2():
         server.close()
 
 
+def test_under_rays_tls_the_address_probe_checks_the_connection_only(monkeypatch):
+    """TLS wraps Ray's gRPC: a TLS port answers no plain HTTP/2 preface, so only the TCP
+    connection is checked (nothing listening is still refused)."""
+    from wam_mic.errors import InputError
+    from wam_mic.sweeps.executor import check_address
+
+    monkeypatch.setenv("RAY_USE_TLS", "1")
+    server = SilentListener()
+    try:
+        check_address(f"127.0.0.1:{server.port}", timeout_s=0.3)
+    finally:
+        server.close()
+    with socket.socket() as probe:  # a port that was free: nothing listens there now
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    with pytest.raises(InputError, match="no Ray cluster there"):
+        check_address(f"127.0.0.1:{port}", timeout_s=0.3)
+
+
 def test_the_connect_watchdog_ends_a_hung_connect_with_exit_2_and_one_line():
     """Where the probe passed but ``ray.init`` never returns, the watchdog thread ends the
     process after ``WAM_MIC_RAY_CONNECT_TIMEOUT``."""

@@ -272,7 +272,8 @@ def check_address(address: str, timeout_s: float = ADDRESS_TIMEOUT_S) -> None:
 
     The check opens one TCP connection, sends the HTTP/2 preface (:data:`HTTP2_PREFACE`)
     and waits for the server's first frame header, a SETTINGS frame (type 4); it proves
-    the port speaks gRPC, not that it is Ray's.
+    the port speaks gRPC, not that it is Ray's. Under Ray's TLS (``RAY_USE_TLS`` set to
+    ``1`` or ``true``) the gRPC is inside TLS, so only the TCP connection is checked.
 
     Raises:
         InputError: a malformed address, an unknown host, nothing accepting connections, or
@@ -289,6 +290,8 @@ def check_address(address: str, timeout_s: float = ADDRESS_TIMEOUT_S) -> None:
     try:
         with socket.create_connection((host, port), timeout=timeout_s) as connection:
             connected = True
+            if _ray_tls():
+                return
             connection.sendall(HTTP2_PREFACE)
             while len(answer) < 9:
                 connection.settimeout(max(deadline - time.monotonic(), 1e-3))
@@ -325,6 +328,11 @@ def check_address(address: str, timeout_s: float = ADDRESS_TIMEOUT_S) -> None:
             f"--address {address}: no Ray cluster there (the port answers, but not in "
             "HTTP/2, which Ray's gRPC speaks); check the address"
         )
+
+
+def _ray_tls() -> bool:
+    """Whether Ray is set to speak TLS on its gRPC channels (``RAY_USE_TLS``)."""
+    return os.environ.get("RAY_USE_TLS", "0").strip().lower() in ("1", "true")
 
 
 @functools.cache
