@@ -470,6 +470,32 @@ def test_the_address_probe_accepts_a_ray_head(local_ray):
     check_address(local_ray.get_runtime_context().gcs_address, timeout_s=5)
 
 
+def test_rays_own_refusal_at_an_address_is_one_line_quoting_it(monkeypatch):
+    """What ``ray.init`` raises for an existing cluster (a token this machine lacks, say)
+    becomes one :class:`InputError` line naming the address and Ray's first line."""
+    if importlib.util.find_spec("ray") is None and not os.environ.get("CI"):
+        pytest.skip("Ray is not installed (pip install '.[cluster]')")
+    import ray
+
+    from wam_mic.sweeps.executor import _ray_connect
+
+    class AuthenticationError(Exception):
+        pass
+
+    def refuse(**_):
+        raise AuthenticationError("Token authentication is enabled on this client.\nMore.")
+
+    monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")  # what _ray_connect sets, undone after
+    monkeypatch.setattr(ray, "is_initialized", lambda: False)
+    monkeypatch.setattr(ray, "init", refuse)
+    with pytest.raises(InputError) as error:
+        _ray_connect(2, "head:6379")
+    assert str(error.value) == (
+        "--address head:6379: Ray could not connect (AuthenticationError: Token "
+        "authentication is enabled on this client.)"
+    )
+
+
 def test_the_same_frontier_numbers_on_ray(tmp_path, local_ray):
     """The three runs of one policy and demonstration of the reduced frontier
     (tests/test_frontier.py) on Ray give the frontier row the local pool gave."""
