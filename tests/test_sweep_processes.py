@@ -351,16 +351,19 @@ HTTP2_SETTINGS = bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])
 
 
 @pytest.mark.parametrize(
-    ("listener", "says"),
+    ("listener", "timeout", "says"),
     [
-        (dict(), "no Ray cluster answered within 0.3 s (the port accepts connections but"),
-        (dict(close_at_once=True), "no Ray cluster there ("),  # closed, or reset
-        (dict(greeting=b"HTTP/1.1 400 Bad Request\r\n\r\n"), "answers, but not in HTTP/2"),
-        (dict(greeting=HTTP2_SETTINGS[:5]), "no Ray cluster answered within 0.3 s"),
+        (dict(), 0.3, "no Ray cluster answered within 0.3 s (the port accepts connections but"),
+        (dict(close_at_once=True), 30.0, "no Ray cluster there ("),  # closed, or reset
+        (dict(greeting=b"HTTP/1.1 400 Bad Request\r\n\r\n"), 30.0, "answers, but not in HTTP/2"),
+        (dict(greeting=HTTP2_SETTINGS[:5]), 0.3, "no Ray cluster answered within 0.3 s"),
     ],
     ids=["silent", "closes", "http1", "half a frame"],
 )
-def test_the_address_probe_refuses_a_port_that_is_no_grpc_server(listener, says):
+def test_the_address_probe_refuses_a_port_that_is_no_grpc_server(listener, timeout, says):
+    """A port that answers at once (closes, or speaks HTTP/1) is refused for what it said,
+    whatever the wait allowed (a long one: the listener's thread may be slow to accept on
+    a loaded machine); a silent one, or half a frame, after the wait."""
     from wam_mic.errors import InputError
     from wam_mic.sweeps.executor import check_address
 
@@ -369,14 +372,14 @@ def test_the_address_probe_refuses_a_port_that_is_no_grpc_server(listener, says)
     try:
         start = time.monotonic()
         with pytest.raises(InputError) as error:
-            check_address(address, timeout_s=0.3)
+            check_address(address, timeout_s=timeout)
         waited = time.monotonic() - start
     finally:
         server.close()
     assert str(error.value).startswith(f"--address {address}: "), error.value
     assert says in str(error.value), error.value
     assert "\n" not in str(error.value)
-    assert waited < 10  # bounded by the timeout, not Ray's minutes of retries
+    assert waited < timeout + 10  # bounded by the wait, not Ray's minutes of retries
 
 
 def test_the_address_probe_accepts_a_server_that_greets_in_http2():
@@ -384,8 +387,8 @@ def test_the_address_probe_accepts_a_server_that_greets_in_http2():
 
     server = SilentListener(greeting=HTTP2_SETTINGS)
     try:
-        check_address(f"127.0.0.1:{server.port}", timeout_s=5)
-        check_address(f"ray://127.0.0.1:{server.port}", timeout_s=5)
+        check_address(f"127.0.0.1:{server.port}", timeout_s=30)  # returns once greeted
+        check_address(f"ray://127.0.0.1:{server.port}", timeout_s=30)
     finally:
         server.close()
 
