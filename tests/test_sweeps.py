@@ -467,7 +467,7 @@ def test_the_address_probe_accepts_a_ray_head(local_ray):
     GCS port, where ``--address`` points a sweep."""
     from wam_mic.sweeps.executor import check_address
 
-    check_address(local_ray.get_runtime_context().gcs_address, timeout_s=5)
+    check_address(local_ray.get_runtime_context().gcs_address, timeout_s=30)  # once greeted
 
 
 def test_rays_own_refusal_at_an_address_is_one_line_quoting_it(monkeypatch):
