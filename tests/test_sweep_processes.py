@@ -283,9 +283,10 @@ def test_a_sweep_on_a_folder_another_run_is_writing_exits_2_and_writes_nothing(t
     assert sorted(p.name for p in tmp_path.iterdir()) == [".out.lock", "base.toml", "sweep.toml"]
 
 
-class SilentListener:
-    """A loopback TCP port that accepts connections and never says anything, or answers each
-    with ``greeting`` (then stays silent), or closes each at once (``close_at_once``)."""
+class Listener:
+    """A loopback TCP port that accepts connections and never says anything (by default), or
+    answers each with ``greeting`` (then stays silent), or closes each at once
+    (``close_at_once``)."""
 
     def __init__(self, greeting: bytes = b"", close_at_once: bool = False) -> None:
         self.greeting, self.close_at_once = greeting, close_at_once
@@ -320,7 +321,7 @@ def test_a_ray_address_that_answers_nothing_exits_2_with_one_line(tmp_path):
     """The probe (the HTTP/2 preface) finds the port silent: exit 2 before Ray is imported,
     within the 1 s ``WAM_MIC_RAY_CONNECT_TIMEOUT`` caps it to."""
     path = write_sweep(tmp_path, 'base = "base.toml"\n')
-    listener = SilentListener()
+    listener = Listener()
     address = f"127.0.0.1:{listener.port}"
     try:
         done = subprocess.run(
@@ -367,7 +368,7 @@ def test_the_address_probe_refuses_a_port_that_is_no_grpc_server(listener, timeo
     from wam_mic.errors import InputError
     from wam_mic.sweeps.executor import check_address
 
-    server = SilentListener(**listener)
+    server = Listener(**listener)
     address = f"127.0.0.1:{server.port}"
     try:
         start = time.monotonic()
@@ -385,7 +386,7 @@ def test_the_address_probe_refuses_a_port_that_is_no_grpc_server(listener, timeo
 def test_the_address_probe_accepts_a_server_that_greets_in_http2():
     from wam_mic.sweeps.executor import check_address
 
-    server = SilentListener(greeting=HTTP2_SETTINGS)
+    server = Listener(greeting=HTTP2_SETTINGS)
     try:
         check_address(f"127.0.0.1:{server.port}", timeout_s=30)  # returns once greeted
         check_address(f"ray://127.0.0.1:{server.port}", timeout_s=30)
@@ -400,7 +401,7 @@ def test_under_rays_tls_the_address_probe_checks_the_connection_only(monkeypatch
     from wam_mic.sweeps.executor import check_address
 
     monkeypatch.setenv("RAY_USE_TLS", "1")
-    server = SilentListener()
+    server = Listener()
     try:
         check_address(f"127.0.0.1:{server.port}", timeout_s=0.3)
     finally:

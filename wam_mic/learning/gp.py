@@ -51,7 +51,7 @@ if TYPE_CHECKING:
 
 MeanKind = Literal["zero", "constant"]
 # Bounds of the hyperparameter search, in the hyperparameters' own units (within the
-# admissible bounds above).
+# admissible bounds of wam_mic.learning.hyperparameters).
 _BOUNDS = {
     "length_scale": (1e-4, 1e3),
     "signal_variance": (1e-8, 1e4),

@@ -234,7 +234,7 @@ def check_backend(backend: str, workers: int | None, address: str | None) -> Non
         if importlib.util.find_spec("ray") is None:
             raise InputError(f"--backend ray: Ray is not installed ({RAY_EXTRA})")
         if address is not None:
-            check_address(address, min(ADDRESS_TIMEOUT_S, RAY_CONNECT_TIMEOUT_S))
+            check_address(address)
 
 
 def parse_address(address: str) -> tuple[str, int] | None:
@@ -264,7 +264,9 @@ a gRPC client sends first. A gRPC server (a Ray head's GCS, a Ray Client server)
 with a SETTINGS frame of its own."""
 
 
-def check_address(address: str, timeout_s: float = ADDRESS_TIMEOUT_S) -> None:
+def check_address(
+    address: str, timeout_s: float = min(ADDRESS_TIMEOUT_S, RAY_CONNECT_TIMEOUT_S)
+) -> None:
     """Check that a gRPC server answers at a Ray cluster's ``address`` (see
     :func:`parse_address`) within ``timeout_s`` [s], before Ray is asked to connect: Ray
     itself retries an address where nothing answers for many minutes, or reports a port that
