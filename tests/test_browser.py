@@ -36,8 +36,11 @@ ARGS = [
     "--disable-extensions",
 ]
 VIEWPORT = {"width": 960, "height": 600}
-LOAD_TIMEOUT = 90.0
-"""Longest wait [s] for the viewer to draw the scene (SwiftShader draws a frame in ~1 s)."""
+LOAD_TIMEOUT = 120.0
+"""Longest wait [s] from opening the page to a screenshot that shows the scene. One budget
+for every step: on a quiet machine the scene shows within ~5 s, but while the viewer decodes
+the recording its main thread draws no frame, and on two cores shared with the rest of the
+suite a single screenshot has been seen to wait 20 s and more for one."""
 
 
 def _playwright():
@@ -98,9 +101,11 @@ def wam_recording(short_run, tmp_path_factory) -> Path:
 def test_recording_shows_the_robot_in_chromium(wam_recording, tmp_path):
     sync_playwright = _playwright()
     from PIL import Image
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
 
     screenshot = tmp_path / "viewer.png"
-    counts: dict[str, int] = {}
+    counts = dict.fromkeys(MINIMUM, 0)
+    waited = ""
     with serve(wam_recording, timeout=30.0) as viewer, sync_playwright() as playwright:
         context = playwright.chromium.launch_persistent_context(
             str(tmp_path / "profile"),
@@ -112,7 +117,8 @@ def test_recording_shows_the_robot_in_chromium(wam_recording, tmp_path):
         )
         try:
             page = context.pages[0] if context.pages else context.new_page()
-            page.set_default_timeout(30_000)
+            deadline = time.monotonic() + LOAD_TIMEOUT
+            page.set_default_timeout(1000.0 * LOAD_TIMEOUT)
             # Nothing but the loopback viewer: fonts and telemetry hosts fail fast instead.
             page.route(
                 "**/*",
@@ -124,9 +130,14 @@ def test_recording_shows_the_robot_in_chromium(wam_recording, tmp_path):
             )
             page.goto(viewer.web_url, wait_until="load")
             page.wait_for_selector("canvas", state="attached")
-            deadline = time.monotonic() + LOAD_TIMEOUT
             while True:
-                page.screenshot(path=screenshot)
+                left = deadline - time.monotonic()
+                try:
+                    # A screenshot waits for the viewer's next frame: give it what is left.
+                    page.screenshot(path=screenshot, timeout=1000.0 * max(left, 1.0))
+                except PlaywrightTimeout:
+                    waited = f"; no frame to screenshot by {LOAD_TIMEOUT} s"
+                    break
                 counts = scene_pixels(_scene_region(np.asarray(Image.open(screenshot))))
                 if all(counts[k] >= n for k, n in MINIMUM.items()):
                     break
@@ -138,7 +149,7 @@ def test_recording_shows_the_robot_in_chromium(wam_recording, tmp_path):
     assert viewer.process.poll() is not None, "the server is stopped"
     assert all(counts[k] >= n for k, n in MINIMUM.items()), (
         f"the 3-D view does not show the scene within {LOAD_TIMEOUT} s: {counts} "
-        f"(need {MINIMUM}); screenshot {screenshot}"
+        f"(need {MINIMUM}){waited}; screenshot {screenshot}"
     )
 
 
