@@ -113,11 +113,15 @@ def test_the_cli_refuses_it_before_simulating_with_exit_2(tmp_path, capsys, monk
 def test_an_empty_folder_and_a_previous_run_are_replaced_whole(tmp_path):
     out = tmp_path / "run"
     out.mkdir()
-    _commit_run(out, {"summary.json": "1", "scenario.toml": "a"})
+    said: list[str] = []
+    _commit_run(out, {"summary.json": "1", "scenario.toml": "a"}, say=said.append)
     manifest = read_manifest(out)
     assert manifest is not None and manifest["kind"] == "run"
     assert manifest["files"] == ["scenario.toml", "summary.json"]
-    _commit_run(out, {"summary.json": "2"})
+    # The empty folder it replaced is gone, not left beside it as a killed run's leftover.
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".run.lock", "run"]
+    _commit_run(out, {"summary.json": "2"}, say=said.append)
+    assert said == []
     assert _tree(out).keys() == {MANIFEST, "summary.json"}
     assert (out / "summary.json").read_text() == "2"
     assert sorted(p.name for p in tmp_path.iterdir()) == [".run.lock", "run"]

@@ -202,8 +202,9 @@ def remove_owned(folder: Path, kind: str) -> list[str]:
     for name in sorted(owned, key=lambda n: n == MANIFEST):  # the manifest last
         with contextlib.suppress(FileNotFoundError):
             (folder / name).unlink()
-    # The folders that held what was removed, deepest first, if that left them empty.
-    parents = {folder / parent for name in owned for parent in Path(name).parents}
+    # The folders that held what was removed, deepest first, if that left them empty; and
+    # ``folder`` itself, also when it held nothing (the empty ``--out`` a run replaced).
+    parents = {folder / parent for name in owned for parent in Path(name).parents} | {folder}
     for parent in sorted(parents, key=lambda p: -len(p.parts)):
         with contextlib.suppress(OSError):
             os.rmdir(parent)  # only if empty
