@@ -204,6 +204,14 @@ along = [[-1, 0, 0], [0, 0, -2]]
             "axis 2 (policy.kind), variant 1 (policy.lambda_R=0.1, policy.kind=svm)",
         ),
         (
+            'base = "base.toml"\n[[axis]]\nname = "status"\nkey = "description"\nvalues = ["ok"]\n',
+            "axis 1 (status): 'status' is a column of every sweep's table",
+        ),
+        (
+            'base = "base.toml"\nrepeats = 2\n[[axis]]\nkey = "seed"\nvalues = [0, 1]\n',
+            "axis 1 (seed): 'seed' is a column of every sweep's table",
+        ),
+        (
             'base = "base.toml"\n[[axis]]\nkey = "perturbations.0.force"\nvalues = [[1, 0, 0]]\n',
             "perturbations: no such list to index",
         ),
@@ -220,6 +228,13 @@ def test_bad_sweep_input_names_the_key_axis_and_variant(tmp_path, sweep_text, me
     for fragment in (message,) if isinstance(message, str) else message:
         assert fragment in str(error.value)
     assert str(path) in str(error.value) and "\n" not in str(error.value)
+
+
+def test_an_axis_on_the_seed_alone_is_the_seed_column(tmp_path):
+    path = write_sweep(tmp_path, 'base = "base.toml"\n[[axis]]\nkey = "seed"\nvalues = [4, 9]\n')
+    sweep = load_sweep(path)
+    variants = resolve(sweep, tmp_path / "out" / "runs")
+    assert [v.columns(sweep.axes)["seed"] for v in variants] == [v.seed for v in variants] == [4, 9]
 
 
 def test_the_bundled_sweeps_resolve(tmp_path):

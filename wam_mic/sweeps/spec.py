@@ -20,7 +20,9 @@ values from ``a`` to ``b``; integers when ``a``, ``b`` and every step are) or
 ``logspace = [a, b, n]`` (``n`` values from ``a`` to ``b``, both > 0, evenly spaced in log:
 :func:`numpy.geomspace`, not the exponents of :func:`numpy.logspace`). ``key`` may be a list
 of keys that all take the axis's value (both pulses of a run pushed alike). ``name`` labels
-the axis in the results table and figures (default: the key, or the keys joined by ``+``).
+the axis in the results table and figures (default: the key, or the keys joined by ``+``);
+it may not be one of the table's own columns (:data:`FIXED_COLUMNS`), except ``seed`` for
+an axis on the seed alone without repeats, whose values are that column's.
 ``along = [[dx, dy, dz], ...]`` makes a vector axis from scalar magnitudes: each magnitude
 times each direction (normalised), directions outermost; the table then also has the
 columns ``NAME.magnitude`` and ``NAME.direction``.
@@ -120,6 +122,10 @@ Fail = Callable[[str], NoReturn]
 
 _SWEEP_KEYS = ("description", "base", "mode", "repeats", "metrics", "study", "axis")
 _AXIS_KEYS = ("key", "name", "values", "linspace", "logspace", "along", "set", "labels")
+
+FIXED_COLUMNS = ("variant", "hash", "repeat", "seed", "status", "error", "elapsed_s")
+"""The columns every sweep table starts with (:mod:`wam_mic.sweeps.table`); no axis takes
+their names, which would overwrite them."""
 
 BASE_KEY = "base"
 """The key that selects a variant's base scenario (a name, or a path relative to the sweep)."""
@@ -384,9 +390,15 @@ def sweep_from_dict(table: dict[str, Any], path: Path) -> Sweep:
         fail("axis: expected an array of tables ([[axis]])")
     axes = tuple(_axis(raw, f"axis {i + 1}", fail) for i, raw in enumerate(raw_axes))
     names = [axis.name for axis in axes]
-    for name in names:
-        if names.count(name) > 1:
-            fail(f"axis name {name!r} is used twice; give one axis a 'name'")
+    for n, axis in enumerate(axes):
+        if names.count(axis.name) > 1:
+            fail(f"axis name {axis.name!r} is used twice; give one axis a 'name'")
+        # An axis on the seed alone, one run per combination, is the seed column itself.
+        if axis.name in FIXED_COLUMNS and not (axis.keys == ("seed",) and repeats == 1):
+            fail(
+                f"axis {n + 1} ({axis.name}): {axis.name!r} is a column of every sweep's table "
+                f"({', '.join(FIXED_COLUMNS)}); give the axis another 'name'"
+            )
     if mode == "zip" and len({axis.size for axis in axes}) > 1:
         sizes = ", ".join(f"{axis.name}: {axis.size:,}" for axis in axes)
         fail(f"mode = 'zip' takes axes of equal length, got {sizes}")

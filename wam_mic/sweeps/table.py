@@ -35,15 +35,13 @@ import pyarrow.parquet
 
 from wam_mic.storage import atomic_path
 from wam_mic.sweeps.results import input_changes, read_facts, read_summary
-from wam_mic.sweeps.spec import Sweep, Variant
+from wam_mic.sweeps.spec import FIXED_COLUMNS, Sweep, Variant
 
 NOT_MEASURED = ("scenario", "description", "seed", "status", "error", "parameters",
                 "demonstrations", "versions")  # fmt: skip
 """Top-level summary keys left out of the table (``seed``, ``status`` and ``error`` have
 columns of their own; ``parameters`` are the axis columns' source)."""
 
-FIXED = ("variant", "hash", "repeat", "seed", "status", "error", "elapsed_s")
-"""The columns every table starts with."""
 
 Scalar = bool | int | float | str
 
@@ -112,7 +110,7 @@ def rows(
 
 def to_arrow(table_rows: list[dict[str, Any]]) -> pa.Table:
     """The rows as an Arrow table, columns in first-seen order, typed by their values."""
-    columns: dict[str, None] = dict.fromkeys(FIXED)
+    columns: dict[str, None] = dict.fromkeys(FIXED_COLUMNS)
     for row in table_rows:
         columns.update(dict.fromkeys(row))
     arrays = {}
