@@ -13,6 +13,7 @@ import pytest
 import tomli_w
 
 from wam_mic.cli import main
+from wam_mic.errors import InputError
 from wam_mic.policy import ImpedanceCommand, Policy
 from wam_mic.policy.plugin import CheckedPolicy
 
@@ -256,3 +257,58 @@ def test_a_command_without_variance_or_energy_has_nan_of_their_shapes():
         np.zeros((5, 3)), np.zeros((5, 3)), np.zeros((5, 3, 3)), np.zeros((5, 3, 3))
     )
     assert batch.variance.shape == (5, 6) and np.all(np.isnan(batch.energy))
+
+
+def test_a_module_entrys_package_sources_are_its_sweep_inputs(tmp_path, monkeypatch):
+    """A sweep's plan hashes every source of a module entry's package, found without
+    importing it: editing any module of the package runs its variants again."""
+    from wam_mic.sweeps.executor import plan
+    from wam_mic.sweeps.results import input_changes
+    from wam_mic.sweeps.spec import load_sweep, resolve
+
+    package = tmp_path / "lib" / "mylab"
+    (package / "policies").mkdir(parents=True)
+    (package / "__init__.py").write_text("")
+    (package / "policies" / "__init__.py").write_text("")
+    (package / "policies" / "spring.py").write_text(textwrap.dedent(PLUGIN))
+    (package / "gains.py").write_text("K = 1.0\n")  # a neighbour the policy might import
+    monkeypatch.syspath_prepend(str(tmp_path / "lib"))
+    entry = "mylab.policies.spring:Spring"
+    folder = tmp_path / "study"
+    plugin_scenario(folder, entry=entry)
+    (folder / "sweep.toml").write_text(
+        'base = "plug.toml"\n[[axis]]\nkey = "policy.params.k"\nvalues = [20.0, 80.0]\n'
+    )
+    variants = resolve(load_sweep(folder / "sweep.toml"), tmp_path / "out" / "runs")
+
+    def inputs() -> list[dict]:
+        return list(plan(variants, tmp_path / "out" / "runs").inputs.values())
+
+    before = inputs()
+    assert "mylab" not in sys.modules  # found on sys.path, not imported
+    assert [i["policy_module"]["entry"] for i in before] == [entry, entry]
+    assert all("policy_file" not in i for i in before)
+    (package / "__pycache__").mkdir()
+    (package / "__pycache__" / "gains.cpython-311.pyc").write_bytes(b"compiled")
+    assert inputs() == before  # compiled caches are not sources
+    (package / "gains.py").write_text("K = 2.0\n")
+    after = inputs()
+    assert [input_changes(b, a) for b, a in zip(before, after, strict=True)] == [
+        ["its plug-in policy's module changed"]
+    ] * 2
+    (package / "gains.py").write_text("K = 1.0\n")
+    assert inputs() == before
+
+
+def test_a_top_level_module_entry_is_hashed_by_its_file(tmp_path, monkeypatch):
+    from wam_mic.policy.plugin import module_sha256, module_sources
+
+    (tmp_path / "lone_spring.py").write_text(textwrap.dedent(PLUGIN))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    assert module_sources("lone_spring:Spring") == [tmp_path / "lone_spring.py"]
+    first = module_sha256("lone_spring:Spring")
+    (tmp_path / "lone_spring.py").write_text(textwrap.dedent(PLUGIN) + "\n# edited\n")
+    assert module_sha256("lone_spring:Spring") != first
+    assert module_sources("plugin.py:Spring") == []  # a file entry's file is entry_file's
+    with pytest.raises(InputError, match="no module named 'no_such_lab'"):
+        module_sha256("no_such_lab.policies:Spring")

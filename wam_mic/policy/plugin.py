@@ -15,8 +15,10 @@ protocol, a ``fit`` that raises. At run time :class:`CheckedPolicy` checks every
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 import importlib.util
+import os
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -72,6 +74,60 @@ def entry_file(entry: str, base_dir: Path) -> Path | None:
     """
     target, _ = split_entry(entry)
     return resolve_path(target, base_dir) if target.endswith(".py") else None
+
+
+def module_sources(entry: str) -> list[Path]:
+    """The source files behind a ``package.module:Name`` entry, found without importing
+    anything: every file under the folder(s) of its top-level package (``__pycache__``
+    excepted), or the top-level module's own file; sorted. Empty for a built-in module, and
+    for a ``file.py:Name`` entry (whose one file :func:`entry_file` names).
+
+    What a module's result depends on beyond them (other packages it imports, the
+    interpreter) is not among them.
+
+    Raises:
+        InputError: a malformed entry, or no module of that top-level name on ``sys.path``.
+    """
+    target, _ = split_entry(entry)
+    if target.endswith(".py"):
+        return []
+    top = target.split(".")[0]
+    try:
+        spec = importlib.util.find_spec(top)
+    except (ImportError, ValueError) as exc:
+        raise InputError(f"entry: {entry!r}: finding {top} raised {_one_line(exc)}") from None
+    if spec is None:
+        raise InputError(f"entry: {entry!r}: no module named {top!r}")
+    if spec.submodule_search_locations:
+        return sorted(
+            path
+            for folder in spec.submodule_search_locations
+            for path in Path(folder).rglob("*")
+            if path.is_file() and "__pycache__" not in path.parts
+        )
+    origin = Path(spec.origin) if spec.origin else None
+    return [origin] if origin is not None and origin.is_file() else []
+
+
+def module_sha256(entry: str) -> str:
+    """SHA-256 of the files of :func:`module_sources` (each one's path relative to the
+    folder that holds them all, its size, then its bytes): what changes when the module's
+    code does. Reads them all: O(total bytes).
+
+    Raises:
+        InputError: as :func:`module_sources`, or a file that cannot be read.
+    """
+    paths = module_sources(entry)
+    root = Path(os.path.commonpath([p.parent for p in paths])) if paths else Path()
+    digest = hashlib.sha256()
+    for path in paths:
+        try:
+            data = path.read_bytes()
+        except OSError as exc:
+            raise InputError(f"entry: {entry!r}: {path} not readable ({exc.strerror})") from None
+        name = path.relative_to(root).as_posix().encode("utf-8")
+        digest.update(name + b"\0" + str(len(data)).encode() + b"\0" + data)
+    return digest.hexdigest()
 
 
 def load_entry(entry: str, base_dir: Path) -> tuple[Any, Path | None]:

@@ -31,7 +31,8 @@ whole or not at all (:mod:`wam_mic.storage`).
 
 A result is reused only if every input is the same. A variant's inputs
 (:func:`variant_inputs`) are its ``scenario.toml`` text, the SHA-256 of each demonstration
-file's bytes (and of a plug-in policy's file), its seed and the wam_mic version;
+file's bytes (and of a plug-in policy's file, or a module entry's package sources), its seed
+and the wam_mic version;
 ``variant.json`` records those it ran with.
 A later sweep into the same folder runs a variant again when its summary is missing or
 incomplete, when its status is ``"error"`` or ``"interrupted"`` (:data:`RETRIED`), or when
@@ -73,6 +74,7 @@ from tqdm import tqdm
 
 from wam_mic.assets import portable_path
 from wam_mic.errors import InputError
+from wam_mic.policy.plugin import module_sha256
 from wam_mic.storage import (
     RUN_FIGURES,
     claim_folder,
@@ -362,10 +364,18 @@ def _recorded_inputs(run_dir: Path) -> Any:
     return None if facts is None else facts.get("inputs")
 
 
-def variant_inputs(variant: Variant, digests: Mapping[Path, str]) -> dict[str, Any]:
+def variant_inputs(
+    variant: Variant, digests: Mapping[Path, str], modules: dict[str, str] | None = None
+) -> dict[str, Any]:
     """What ``variant``'s result depends on: the SHA-256 of its ``scenario.toml`` text, its
     seed, each demonstration file (as the scenario names it) with the SHA-256 of its bytes
-    (``digests``, by resolved path), and the wam_mic version."""
+    (``digests``, by resolved path), the wam_mic version, and a plug-in policy's code: its
+    file's SHA-256 (``digests``), or for a module entry that of its package's sources
+    (:func:`wam_mic.policy.plugin.module_sha256`, memoised in ``modules`` by entry).
+
+    Raises:
+        InputError: a module entry names no module on ``sys.path``.
+    """
     paths = variant.scenario.demonstration_paths()
     inputs = {
         "scenario_sha256": hashlib.sha256(variant.toml.encode("utf-8")).hexdigest(),
@@ -376,9 +386,15 @@ def variant_inputs(variant: Variant, digests: Mapping[Path, str]) -> dict[str, A
         ],
         "wam_mic": wam_mic_version(),
     }
+    policy = variant.scenario.policy
     plugin = variant.scenario.policy_file()
     if plugin is not None:  # a plug-in policy's file, as the scenario names it
-        inputs["policy_file"] = {"entry": variant.scenario.policy.entry, "sha256": digests[plugin]}
+        inputs["policy_file"] = {"entry": policy.entry, "sha256": digests[plugin]}
+    elif policy.kind == "python":  # a module entry: the code its workers import
+        memo = {} if modules is None else modules
+        if policy.entry not in memo:
+            memo[policy.entry] = module_sha256(policy.entry)
+        inputs["policy_module"] = {"entry": policy.entry, "sha256": memo[policy.entry]}
     return inputs
 
 
@@ -485,7 +501,8 @@ def plan(variants: Iterable[Variant], runs_dir: Path) -> Plan:
         by_hash.setdefault(variant.hash, variant)
     files = _read_demonstrations(by_hash.values())
     digests = {path: digest for path, (digest, _) in files.items()}
-    inputs = {h: variant_inputs(v, digests) for h, v in by_hash.items()}
+    modules: dict[str, str] = {}
+    inputs = {h: variant_inputs(v, digests, modules) for h, v in by_hash.items()}
     todo, done, rerun, retried = [], [], [], []
     for digest, variant in by_hash.items():
         run_dir = runs_dir / digest

@@ -41,6 +41,8 @@ def input_changes(recorded: Any, now: dict[str, Any]) -> list[str]:
         changes.append("its scenario.toml changed")
     if recorded.get("policy_file") != now.get("policy_file"):
         changes.append("its plug-in policy's file changed")
+    if recorded.get("policy_module") != now.get("policy_module"):
+        changes.append("its plug-in policy's module changed")
     before, after = recorded.get("demonstrations"), now["demonstrations"]
     if (
         not isinstance(before, list)
