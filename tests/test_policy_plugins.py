@@ -312,3 +312,23 @@ def test_a_top_level_module_entry_is_hashed_by_its_file(tmp_path, monkeypatch):
     assert module_sources("plugin.py:Spring") == []  # a file entry's file is entry_file's
     with pytest.raises(InputError, match="no module named 'no_such_lab'"):
         module_sha256("no_such_lab.policies:Spring")
+
+
+@pytest.mark.parametrize("compare", [False, True])
+def test_fig7_shows_the_plugins_probed_gains_beside_what_it_is_compared_with(tmp_path, compare):
+    """Fig. 7's bars are every probed policy's: the plug-in's alone without the baseline
+    comparison (the figure once assumed a GP and failed the run with an IndexError)."""
+    from wam_mic.experiments import load_scenario, run
+    from wam_mic.review.figures import _probed_policies, write_figures
+
+    path = plugin_scenario(tmp_path / "mine", k=40.0)
+    table = tomllib.loads(path.read_text())
+    table.setdefault("uncertainty", {})["compare_baseline"] = compare
+    path.write_text(tomli_w.dumps(table))
+    result = run(load_scenario(path))
+    points = result.summary["uncertainty"]["points"]
+    labels = [label for _, label, _ in _probed_policies(points)]
+    assert labels == (["python", "GP", "GMM"] if compare else ["python"])
+    assert all(p["stiffness"]["x2"] == 40.0 for p in points["python"])
+    written = write_figures(result, tmp_path / "figures")
+    assert "fig7_probe_gains.png" in {p.name for p in written}

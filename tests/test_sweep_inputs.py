@@ -190,6 +190,24 @@ def test_out_holding_a_users_file_is_refused_and_left_alone(tmp_path, capsys):
     assert (mine / "thesis.tex").read_text() == "chapter 1\n"
 
 
+@pytest.mark.parametrize("dry_run", [True, False])
+def test_a_demonstration_no_run_could_read_is_refused_before_any_run(tmp_path, capsys, dry_run):
+    path = local_demos_sweep(tmp_path)
+    good = (tmp_path / "demos" / "transport_demo_1.npz").read_bytes()
+    (tmp_path / "demos" / "cut.npz").write_bytes(good[:1000])  # a copy cut short
+    path.write_text(
+        'base = "base.toml"\n[[axis]]\nkey = "demonstrations.files"\n'
+        'values = [["demos/transport_demo_0.npz"], ["demos/cut.npz"]]\n'
+    )
+    out = tmp_path / "out"
+    assert main([str(path), "--out", str(out), *(["--dry-run"] if dry_run else [])]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and err.endswith(
+        "cut.npz: not a readable NPZ demonstration (not a zip archive of .npy arrays)"
+    ), err
+    assert not out.exists()  # nothing run, nothing written
+
+
 def test_a_sweep_folder_is_claimed_and_a_dry_run_claims_nothing(tmp_path, capsys):
     path = write_sweep(tmp_path, SMALL)
     empty = tmp_path / "empty"

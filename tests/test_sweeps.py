@@ -535,28 +535,46 @@ def test_the_same_frontier_numbers_on_ray(tmp_path, local_ray):
     assert len(rows["ray"]) == 1 and rows["ray"] == rows["local"]
 
 
+FUSSY = """
+import numpy as np
+from wam_mic.policy import ImpedanceCommand
+
+class Fussy:
+    def __init__(self, k):
+        self.k = float(k)
+
+    def fit(self, demonstrations):
+        if self.k > 50.0:
+            raise ValueError("k above 50 N/m is not learnt here")
+        self.x = np.mean(demonstrations[0].x, axis=0)
+        return self
+
+    def __call__(self, hand):
+        gain = self.k * np.eye(3)
+        return ImpedanceCommand(x_des=self.x, xd_des=np.zeros(3), K_P=gain, K_V=0.2 * gain)
+"""
+
+
 def test_a_failing_variant_is_recorded_and_the_sweep_goes_on_with_recordings(tmp_path, capsys):
-    (tmp_path / "corrupt.npz").write_bytes(b"not a zip file")
-    path = write_sweep(
-        tmp_path,
-        """
-base = "base.toml"
-[[axis]]
-key = "demonstrations.files"
-values = [["bundled:data/transport_demo_0.npz"], ["corrupt.npz"]]
-[[axis]]
-key = "uncertainty.compare_baseline"
-values = [false]
-""",
+    """Every file is valid; one variant's plug-in refuses its parameters when it is fitted,
+    in the worker: that variant is bad input, the other runs."""
+    (tmp_path / "fussy.py").write_text(FUSSY)
+    policy = {"kind": "python", "entry": "fussy.py:Fussy", "params": {"k": 20.0}}
+    unit_mass_base(tmp_path, policy=policy)
+    path = tmp_path / "sweep.toml"
+    path.write_text(
+        'base = "base.toml"\n[[axis]]\nkey = "policy.params.k"\nvalues = [20.0, 80.0]\n'
+        '[[axis]]\nkey = "uncertainty.compare_baseline"\nvalues = [false]\n'
     )
     out = tmp_path / "out"
     assert main([str(path), "--out", str(out), "--workers", "2", "--recordings"]) == 3
     assert "variant 1" in capsys.readouterr().out
     ok, bad = read_table(out / "results.parquet")
     assert ok["status"] == "ok" and ok["error"] is None
-    assert bad["status"] == "bad_input" and "corrupt.npz: not a readable NPZ" in bad["error"]
-    assert "wam_mic_sweep_" not in bad["error"]  # named as the scenario names it
-    assert bad["demonstrations.files"] == '["corrupt.npz"]' and bad["ticks"] is None
+    assert bad["status"] == "bad_input" and "k above 50 N/m is not learnt here" in bad["error"]
+    assert "entry: 'fussy.py:Fussy'" in bad["error"]  # named as the scenario names it,
+    assert "wam_mic_sweep_" not in bad["error"]  # not as the worker's copy
+    assert bad["policy.params.k"] == 80.0 and bad["ticks"] is None
     summary = json.loads((out / "runs" / bad["hash"] / "summary.json").read_text())
     assert summary["status"] == "bad_input" and summary["error"] == bad["error"]
     # --recordings: the run's own figures and recording beside its summary

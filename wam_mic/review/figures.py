@@ -304,15 +304,40 @@ def _rgb(color: str) -> tuple[float, float, float]:
     return to_rgb(color)
 
 
+_PROBED = {"gp": ("GP", _GP), "gmm": ("GMM", _GMM)}
+"""The paper's two policies in Fig. 7: label and colour."""
+_OTHERS = ("#1f77b4", "#ff7f0e", "#8c564b", "#7f7f7f")
+"""Colours of any other probed policy (a plug-in's, the constant one), in turn."""
+
+
+def _probed_policies(points: dict) -> list[tuple[str, str, str]]:
+    """``(key, label, colour)`` of each policy with probe values in the summary's
+    ``uncertainty.points``, in its order: the run's own policy first, then the GP and the
+    GMM baseline when the run compared them."""
+    policies, others = [], iter(_OTHERS)
+    for name, values in points.items():
+        if values:
+            label, color = _PROBED.get(name) or (name, next(others, "black"))
+            policies.append((name, label, color))
+    return policies
+
+
 def figure_7(result: RunResult, axis: str = "x2") -> Figure:
-    """Fig. 7: stiffness (left) and damping (right) along ``axis`` at the probe points, the
-    GP policy's (red) beside the GMM baseline's (green) when the summary has both.
+    """Fig. 7: stiffness (left) and damping (right) along ``axis`` at the probe points, of
+    every probed policy side by side: the run's own, then (when the run compares them) the
+    GP policy's (red) and the GMM baseline's (green), as in the paper.
 
     The gains span decades (the GP's fall to its far-field 0.1 N/m while the GMM's stay
     high), so the value axis is logarithmic and every bar is labelled with its value.
+
+    Raises:
+        ValueError: the summary holds no probe values (:func:`figures_for` then leaves the
+            figure out).
     """
     probes = result.summary["uncertainty"]["points"]
-    policies = [(name, color) for name, color in (("gp", _GP), ("gmm", _GMM)) if probes.get(name)]
+    policies = _probed_policies(probes)
+    if not policies:
+        raise ValueError("figure 7: the summary holds no probed gains")
     reference = probes[policies[0][0]]
     names = [f"{p['name']}\n{p['distance_m']:g} m" for p in reference]
     figure = _figure(11.0, 4.6)
@@ -323,10 +348,10 @@ def figure_7(result: RunResult, axis: str = "x2") -> Figure:
         (("stiffness", "N/m", "Stiffness"), ("damping", "N s/m", "Damping")),
         strict=True,
     ):
-        for n, (name, color) in enumerate(policies):
+        for n, (name, label, color) in enumerate(policies):
             values = [p[key][axis] for p in probes[name]]
             offsets = np.arange(len(values)) + (n - 0.5 * (len(policies) - 1)) * width
-            bars = ax.bar(offsets, values, width=width, color=color, label=name.upper())
+            bars = ax.bar(offsets, values, width=width, color=color, label=label)
             ax.bar_label(bars, labels=[f"{v:.3g}" for v in values], fontsize="small", padding=2)
         ax.set_xticks(np.arange(len(names)), names)
         ax.set_yscale("log")

@@ -73,6 +73,7 @@ from typing import Any
 from tqdm import tqdm
 
 from wam_mic.assets import portable_path
+from wam_mic.demos.format import load_demonstration
 from wam_mic.errors import InputError
 from wam_mic.policy.plugin import module_sha256
 from wam_mic.storage import (
@@ -493,13 +494,20 @@ def plan(variants: Iterable[Variant], runs_dir: Path) -> Plan:
     """Compare the variants with what ``runs_dir`` holds (see the module's docstring);
     reads every demonstration file once, writes nothing.
 
+    Each demonstration file is also loaded once, as a run loads it, so that a file no run
+    could read is refused here, before any run starts.
+
     Raises:
-        InputError: a demonstration file is missing or unreadable.
+        InputError: a demonstration file is missing, unreadable or not a valid
+            demonstration (the message names it), or a module entry names no module.
     """
     by_hash: dict[str, Variant] = {}
     for variant in variants:  # identical variants run once
         by_hash.setdefault(variant.hash, variant)
     files = _read_demonstrations(by_hash.values())
+    demonstrations = {p for v in by_hash.values() for p in v.scenario.demonstration_paths()}
+    for path in sorted(demonstrations):
+        load_demonstration(path)
     digests = {path: digest for path, (digest, _) in files.items()}
     modules: dict[str, str] = {}
     inputs = {h: variant_inputs(v, digests, modules) for h, v in by_hash.items()}
