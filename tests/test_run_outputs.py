@@ -121,7 +121,7 @@ def test_a_rerun_replaces_the_folder_whole(tmp_path, capsys):
     assert main(["run", str(short), "--out", str(out), "--no-recording", "--no-figures"]) == 0
     assert sorted(p.name for p in out.iterdir()) == [MANIFEST, "scenario.toml", "summary.json"]
     assert json.loads((out / "summary.json").read_text())["scenario"] == "short"
-    assert sorted(p.name for p in tmp_path.iterdir()) == [".out.lock", "out", "short.toml"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "short.toml"]
     # A file the user added makes the folder no longer only wam_mic's: refused, kept.
     (out / "notes.txt").write_text("mine")
     capsys.readouterr()
@@ -162,4 +162,4 @@ def test_a_signal_prints_one_line_exits_128_plus_n_and_leaves_nothing(
     lines = stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"wam-mic: {word} at t = ")
     assert lines[0].endswith(" s of 400.00 s; nothing written")
-    assert sorted(p.name for p in tmp_path.iterdir()) == [".out.lock", "long.toml"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["long.toml"]

@@ -14,7 +14,14 @@ import pytest
 
 from wam_mic import cli
 from wam_mic.errors import InputError, StorageError
-from wam_mic.storage import MANIFEST, OutputFolder, claim_folder, read_manifest, write_text
+from wam_mic.storage import (
+    MANIFEST,
+    OutputFolder,
+    claim_folder,
+    folder_lock,
+    read_manifest,
+    write_text,
+)
 from wam_mic.storage.files import atomic_path
 from wam_mic.storage.folders import exchange
 
@@ -91,7 +98,7 @@ def test_a_folder_holding_a_users_file_is_refused_and_kept(tmp_path):
     with pytest.raises(InputError, match=r"mydata holds files wam_mic did not write \(thesis"):
         OutputFolder(out).__enter__()
     assert _tree(out) == {"thesis.tex": b"x"}
-    assert sorted(p.name for p in tmp_path.iterdir()) == [".mydata.lock", "mydata"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mydata"]
 
 
 def test_the_cli_refuses_it_before_simulating_with_exit_2(tmp_path, capsys, monkeypatch):
@@ -119,12 +126,12 @@ def test_an_empty_folder_and_a_previous_run_are_replaced_whole(tmp_path):
     assert manifest is not None and manifest["kind"] == "run"
     assert manifest["files"] == ["scenario.toml", "summary.json"]
     # The empty folder it replaced is gone, not left beside it as a killed run's leftover.
-    assert sorted(p.name for p in tmp_path.iterdir()) == [".run.lock", "run"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
     _commit_run(out, {"summary.json": "2"}, say=said.append)
     assert said == []
     assert _tree(out).keys() == {MANIFEST, "summary.json"}
     assert (out / "summary.json").read_text() == "2"
-    assert sorted(p.name for p in tmp_path.iterdir()) == [".run.lock", "run"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
 
 
 def test_a_file_added_to_a_run_folder_makes_it_not_wam_mics(tmp_path):
@@ -154,8 +161,10 @@ def test_a_file_added_during_the_run_is_kept_beside_it(tmp_path):
 def test_a_run_folder_from_before_manifests_is_recognised(tmp_path):
     out = tmp_path / "old_run"
     (out / "figures").mkdir(parents=True)
-    for name in ("summary.json", "scenario.toml", "recording.rrd", "figures/fig3.png"):
+    for name in ("scenario.toml", "recording.rrd", "figures/fig3_positions_velocities.png"):
         (out / name).write_text(name)
+    old_summary = json.dumps({"scenario": "transport", "seed": 0, "ticks": 12001})
+    (out / "summary.json").write_text(old_summary)  # as runs before manifests wrote it
     _commit_run(out, {"summary.json": "new"})
     assert _tree(out).keys() == {MANIFEST, "summary.json"}
     legacy_looking = tmp_path / "not_a_run"
@@ -164,6 +173,27 @@ def test_a_run_folder_from_before_manifests_is_recognised(tmp_path):
     (legacy_looking / "data.csv").write_text("1,2")
     with pytest.raises(InputError, match=r"data\.csv"):
         OutputFolder(legacy_looking).__enter__()
+
+
+@pytest.mark.parametrize(
+    ("summary", "figure"),
+    [
+        ('{"my": "precious"}', "fig3_positions_velocities.png"),  # not a run's summary
+        ("not json", "fig3_positions_velocities.png"),
+        ('{"scenario": "transport", "ticks": 12001}', "my_plot.png"),  # no figure of a run's
+    ],
+)
+def test_a_users_folder_named_like_an_old_run_is_refused_and_kept(tmp_path, summary, figure):
+    out = tmp_path / "results"
+    (out / "figures").mkdir(parents=True)
+    (out / "summary.json").write_text(summary)
+    (out / "scenario.toml").write_text("notes")
+    (out / "figures" / figure).write_bytes(b"\x89PNG mine")
+    before = _tree(out)
+    with pytest.raises(InputError, match="holds files wam_mic did not write"):
+        _commit_run(out, {"summary.json": "new"})
+    assert _tree(out) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results"]
 
 
 def test_a_sweep_folder_is_not_a_run_folder(tmp_path):
@@ -279,7 +309,7 @@ def test_a_kill_after_the_exchange_leaves_the_new_run_whole(tmp_path):
     said: list[str] = []
     _commit_run(out, {"summary.json": "3"}, say=said.append)
     assert said == [f"removed {leftovers[0]}, left in {tmp_path} by a killed run"]
-    assert sorted(p.name for p in tmp_path.iterdir()) == [".out.lock", "out"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
 
 def test_a_kill_between_two_renames_is_recovered_by_the_next_run(tmp_path):
@@ -304,7 +334,7 @@ def test_a_kill_between_two_renames_is_recovered_by_the_next_run(tmp_path):
         f"removed {old[0].name}, left in {tmp_path} by a killed run",
     ]
     assert (out / "summary.json").read_text() == "3"
-    assert sorted(p.name for p in tmp_path.iterdir()) == [".out.lock", "out"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
 
 def test_a_run_that_fails_leaves_the_previous_run_and_no_leftover(tmp_path):
@@ -315,7 +345,7 @@ def test_a_run_that_fails_leaves_the_previous_run_and_no_leftover(tmp_path):
         write_text(folder.path / "summary.json", "2")
         raise RuntimeError("the simulation failed")
     assert _tree(out) == before
-    assert sorted(p.name for p in tmp_path.iterdir()) == [".out.lock", "out"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
 
 def test_a_second_writer_is_refused_while_the_first_writes(tmp_path):
@@ -326,6 +356,55 @@ def test_a_second_writer_is_refused_while_the_first_writes(tmp_path):
 
 
 # -- what a QA probe found: folders that look like wam_mic's but are not -----------------------
+
+
+def _held(path: Path) -> bool:
+    """Whether another open file holds the flock of the file now at ``path``."""
+    import fcntl
+
+    fd = os.open(path, os.O_RDWR)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        return True
+    finally:
+        os.close(fd)
+    return False
+
+
+def test_the_lock_exists_only_while_held_and_a_refusal_leaves_no_folder(tmp_path):
+    out = tmp_path / "new" / "deeper" / "out"
+    lock = out.parent / ".out.lock"
+    with folder_lock(out):
+        assert _held(lock)
+    assert not tmp_path.joinpath("new").exists()  # nothing made, nothing left
+    with folder_lock(out):
+        out.mkdir()
+    assert sorted(p.name for p in out.parent.iterdir()) == ["out"]
+
+
+def test_a_lock_file_removed_by_its_holder_is_not_the_one_taken(tmp_path, monkeypatch):
+    """A process that opened ``.NAME.lock`` just before its holder removed it and another
+    process made a new one locks that new file, not the removed one."""
+    import fcntl
+
+    from wam_mic.storage import folders
+
+    out = tmp_path / "out"
+    lock = tmp_path / ".out.lock"
+    real, calls = fcntl.flock, []
+
+    def after_a_release(fd, operation):
+        if not calls:  # between our open and flock: the holder released and removed it,
+            lock.unlink()  # and a newcomer made its own
+            os.close(os.open(lock, os.O_RDWR | os.O_CREAT))
+        calls.append(fd)
+        return real(fd, operation)
+
+    monkeypatch.setattr(folders.fcntl, "flock", after_a_release)
+    with folder_lock(out):
+        assert len(calls) == 2 and _held(lock)  # the file at the name is the one held
+    assert not lock.exists()
 
 
 def test_a_users_folders_named_like_leftovers_are_left_alone(tmp_path):

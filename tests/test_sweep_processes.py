@@ -280,7 +280,7 @@ def test_a_sweep_on_a_folder_another_run_is_writing_exits_2_and_writes_nothing(t
     assert done.returncode == 2, done.stderr
     assert done.stderr == f"wam-mic: error: --out: {out} is being written by another run\n"
     assert not out.exists()
-    assert sorted(p.name for p in tmp_path.iterdir()) == [".out.lock", "base.toml", "sweep.toml"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["base.toml", "sweep.toml"]
 
 
 class Listener:

@@ -78,9 +78,15 @@ RUN_FIGURES = {
 """The file name, in a run's ``figures/``, of each figure a run writes
 (:mod:`wam_mic.review.figures`): the only names there that wam_mic replaces or removes."""
 
-LEGACY_RUN_FILES = ("summary.json", "scenario.toml", "recording.rrd", "side.mp4", "figures/*.png")
-"""What a run folder held before manifests: a folder of only these (``summary.json`` among
-them) is taken as wam_mic's."""
+LEGACY_RUN_FILES = (
+    "summary.json",
+    "scenario.toml",
+    "recording.rrd",
+    "side.mp4",
+    *(f"figures/{name}" for name in RUN_FIGURES.values()),
+)
+"""What a run folder held before manifests, by name: a folder of only these, with a
+``summary.json`` of a run's (:func:`_is_legacy_run`), is taken as wam_mic's."""
 
 _RENAME_EXCHANGE = 2  # linux/fs.h
 _AT_FDCWD = -100
@@ -134,8 +140,21 @@ def _is_run_file(name: str) -> bool:
     return any(fnmatch.fnmatchcase(name, pattern) for pattern in LEGACY_RUN_FILES)
 
 
-def _is_legacy_run(present: list[str]) -> bool:
-    return "summary.json" in present and all(map(_is_run_file, present))
+def _is_legacy_run(folder: Path, present: list[str]) -> bool:
+    """Whether ``folder`` (its files ``present``) is a run folder from before manifests:
+    only the names a run writes, and a ``summary.json`` that is a run's (a JSON object
+    naming its ``scenario`` and counting its ``ticks``, as every run's summary has)."""
+    if "summary.json" not in present or not all(map(_is_run_file, present)):
+        return False
+    try:
+        summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False
+    return (
+        isinstance(summary, dict)
+        and isinstance(summary.get("scenario"), str)
+        and isinstance(summary.get("ticks"), int)
+    )
 
 
 LEGACY_SWEEP_ENTRIES = ("sweep.json", "results.csv", "results.parquet", "runs", "figures")
@@ -162,7 +181,7 @@ def owned_files(folder: Path, kind: str) -> set[str] | None:
     if manifest is None:
         if MANIFEST in present:
             return None  # a manifest not of ours, or damaged: the folder is not ours
-        if kind == "run" and _is_legacy_run(present):
+        if kind == "run" and _is_legacy_run(folder, present):
             return set(present)
         if kind == "sweep" and _is_legacy_sweep(folder):
             return set(present)
@@ -295,24 +314,57 @@ def folder_lock(
     ``.NAME.lock``, which :class:`OutputFolder` takes too) for the block: a run and a sweep,
     or two sweeps, never write one folder at once. The kernel releases it if the process dies.
 
+    The sibling exists only while the lock is held: it is removed, still locked, on the way
+    out (a process that opened it before then finds, once it holds the lock, that the name
+    is gone or another file, and locks the new one instead). The folders created to hold
+    it are removed too when ``folder`` was not made in the block: a refused run leaves
+    nothing. A killed process leaves the sibling, which the next one takes and removes.
+
     Raises:
         InputError: another process holds it, or the sibling cannot be created (the
             message names ``shown``, ``folder`` by default).
     """
     shown = folder if shown is None else shown
+    lock = folder.parent / f".{folder.name}.lock"
+    created = [p for p in (folder.parent, *folder.parent.parents) if not p.exists()]
     try:
         folder.parent.mkdir(parents=True, exist_ok=True)
-        fd = os.open(folder.parent / f".{folder.name}.lock", os.O_RDWR | os.O_CREAT, 0o644)
+        while True:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                os.close(fd)
+                raise InputError(f"{option}: {shown} is being written by another run") from None
+            held = os.fstat(fd)
+            try:
+                named = os.stat(lock)
+            except FileNotFoundError:
+                named = None
+            if named is not None and (named.st_dev, named.st_ino) == (held.st_dev, held.st_ino):
+                break
+            os.close(fd)  # its holder removed it after we opened it: take the new one
+    except InputError:
+        _remove_empty(created)
+        raise
     except OSError as exc:
+        _remove_empty(created)
         raise InputError(f"{option}: {shown}: cannot write there ({exc.strerror})") from None
     try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            raise InputError(f"{option}: {shown} is being written by another run") from None
         yield
     finally:
+        with contextlib.suppress(OSError):
+            os.unlink(lock)  # while it is held: no other process holds this file
         os.close(fd)  # closing the descriptor releases the lock
+        if not folder.exists():
+            _remove_empty(created)
+
+
+def _remove_empty(folders: list[Path]) -> None:
+    """Remove each of ``folders`` (deepest first) that is empty; leave the others."""
+    for path in folders:
+        with contextlib.suppress(OSError):
+            os.rmdir(path)
 
 
 def exchange(a: Path, b: Path) -> bool:
