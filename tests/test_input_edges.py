@@ -494,12 +494,43 @@ def test_a_run_that_overflows_is_degraded_not_ok(tmp_path, capsys):
     scenario.write_text(tomli_w.dumps(table))
     out = tmp_path / "out"
     with np.errstate(over="ignore", invalid="ignore"):
-        code = main(["run", str(scenario), "--out", str(out), "--no-recording", "--no-figures"])
+        code = main(["run", str(scenario), "--out", str(out), "--no-recording"])
     assert code == 3
-    summary = json.loads((out / "summary.json").read_text())
+
+    def not_json(constant):
+        raise ValueError(f"{constant} is not JSON")
+
+    # JSON any reader parses: what overflowed is null, not Python's Infinity or NaN
+    summary = json.loads((out / "summary.json").read_text(), parse_constant=not_json)
     assert summary["status"] == "degraded"
     assert any("not finite" in reason for reason in summary["status_reasons"])
-    assert "run degraded" in capsys.readouterr().err
+    assert summary["tracking"]["rms_position_m"]["x1"] is None
+    err = capsys.readouterr().err
+    assert "run degraded" in err
+    # Each figure is drawn, or said not to be (Matplotlib cannot lay out 1e300 m); no traceback.
+    assert "Traceback" not in err
+    drawn = {p.name for p in (out / "figures").glob("*.png")}
+    for name in ("fig3_positions_velocities.png", "fig4_energy_stiffness_damping.png"):
+        assert (name in drawn) != (f"{name} not drawn: the run is degraded" in err), err
+
+
+def test_summary_json_is_json_with_null_for_what_is_not_finite():
+    from wam_mic.experiments.runner import summary_json
+
+    summary = {
+        "a": math.inf,
+        "b": np.array([1.0, np.nan]),
+        "c": np.float64(-math.inf),
+        "d": [np.int64(3), True, None, "x", Path("data/x.npz")],
+    }
+    assert json.loads(summary_json(summary)) == {
+        "a": None,
+        "b": [1.0, None],
+        "c": None,
+        "d": [3, True, None, "x", "data/x.npz"],
+    }
+    with pytest.raises(TypeError, match="not JSON-serialisable: object"):
+        summary_json({"e": object()})
 
 
 def test_status_names_a_non_finite_state_and_a_non_finite_number():

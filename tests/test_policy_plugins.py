@@ -328,7 +328,7 @@ def test_fig7_shows_the_plugins_probed_gains_beside_what_it_is_compared_with(tmp
     result = run(load_scenario(path))
     points = result.summary["uncertainty"]["points"]
     labels = [label for _, label, _ in _probed_policies(points)]
-    assert labels == (["python", "GP", "GMM"] if compare else ["python"])
+    assert labels == (["GP", "GMM", "python"] if compare else ["python"])
     assert all(p["stiffness"]["x2"] == 40.0 for p in points["python"])
     written = write_figures(result, tmp_path / "figures")
     assert "fig7_probe_gains.png" in {p.name for p in written}

@@ -213,7 +213,9 @@ def _run(args) -> int:
         if live is not None:
             live.close()
         write_outputs(result, folder.path)
-        figures = [] if args.no_figures else write_figures(result, folder.path / "figures")
+        figures = (
+            [] if args.no_figures else write_figures(result, folder.path / "figures", say=_say)
+        )
         video = write_video(result, folder.path / "side.mp4") if args.video else None
         if not args.no_recording:
             write_recording(result, folder.path / "recording.rrd", rate=args.rate, video=video)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 import os
 import platform
 import time as _time
@@ -553,19 +554,28 @@ def write_outputs(result: RunResult, out_dir: str | os.PathLike) -> Path:
 
 def summary_json(summary: dict) -> str:
     """``summary`` as ``summary.json`` holds it: indented JSON, NumPy arrays and scalars as
-    lists and numbers, paths as strings; what the recording shows too.
+    lists and numbers, paths as strings; what the recording shows too. A number that is not
+    finite (the overflow of a degraded run) is ``null``: the file stays JSON that any
+    reader parses (Python's own ``NaN`` and ``Infinity`` are not JSON).
 
     Raises:
         TypeError: a value of any other type (a bug: a summary holds nothing else).
     """
-    return json.dumps(summary, indent=2, default=_jsonable) + "\n"
+    return json.dumps(_plain(summary), indent=2, allow_nan=False) + "\n"
 
 
-def _jsonable(value):
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
+def _plain(value):
+    """``value`` with only JSON's types: containers walked, non-finite floats as ``None``."""
+    if isinstance(value, dict):
+        return {key: _plain(item) for key, item in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(item) for item in value]
+    if isinstance(value, np.ndarray | np.generic):
+        return _plain(value.tolist())
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if value is None or isinstance(value, str | int):  # bool is an int
+        return value
     if isinstance(value, Path):
         return str(value)
     raise TypeError(f"not JSON-serialisable: {type(value).__name__}")

@@ -312,20 +312,18 @@ _OTHERS = ("#1f77b4", "#ff7f0e", "#8c564b", "#7f7f7f")
 
 def _probed_policies(points: dict) -> list[tuple[str, str, str]]:
     """``(key, label, colour)`` of each policy with probe values in the summary's
-    ``uncertainty.points``, in its order: the run's own policy first, then the GP and the
-    GMM baseline when the run compared them."""
-    policies, others = [], iter(_OTHERS)
-    for name, values in points.items():
-        if values:
-            label, color = _PROBED.get(name) or (name, next(others, "black"))
-            policies.append((name, label, color))
-    return policies
+    ``uncertainty.points``: the GP and the GMM baseline first, as in the paper, then any
+    other (a plug-in's, the constant one) in the summary's order."""
+    policies = [(name, *_PROBED[name]) for name in _PROBED if points.get(name)]
+    others = [name for name, values in points.items() if values and name not in _PROBED]
+    colors = iter(_OTHERS)
+    return policies + [(name, name, next(colors, "black")) for name in others]
 
 
 def figure_7(result: RunResult, axis: str = "x2") -> Figure:
     """Fig. 7: stiffness (left) and damping (right) along ``axis`` at the probe points, of
-    every probed policy side by side: the run's own, then (when the run compares them) the
-    GP policy's (red) and the GMM baseline's (green), as in the paper.
+    every probed policy side by side: the GP policy's (red) and the GMM baseline's (green),
+    as in the paper, then a plug-in's or the constant policy's when the run used one.
 
     The gains span decades (the GP's fall to its far-field 0.1 N/m while the GMM's stay
     high), so the value axis is logarithmic and every bar is labelled with its value.
@@ -403,22 +401,36 @@ def make_figure(result: RunResult, name: str) -> Figure:
     return FIGURES[name][1](result)
 
 
-def write_figures(result: RunResult, folder: str | os.PathLike) -> list[Path]:
+def write_figures(
+    result: RunResult, folder: str | os.PathLike, say: Callable[[str], None] | None = None
+) -> list[Path]:
     """Write the PNG of every figure the run concerns into ``folder`` (created); return them.
 
-    Each file is written whole or not at all (:func:`wam_mic.storage.atomic_path`).
+    Each file is written whole or not at all (:func:`wam_mic.storage.atomic_path`). Of a run
+    that is not ``ok`` (a degraded run's states may be astronomically large, which
+    Matplotlib cannot lay out), a figure that cannot be drawn is left out and said through
+    ``say``; of an ``ok`` run, any failure is raised.
 
     Raises:
         StorageError: a write failed (disk full, a file-size limit, permission); the
             message names the figure's file, which is left as it was.
     """
     folder = Path(folder)
+    degraded = result.summary.get("status", "ok") != "ok"
     written = []
     for name in figures_for(result):
         file_name, build = FIGURES[name]
         path = folder / file_name
-        figure = build(result)
-        with atomic_path(path) as tmp:
-            figure.savefig(tmp, dpi=DPI)
+        try:
+            figure = build(result)
+            with atomic_path(path) as tmp:
+                figure.savefig(tmp, dpi=DPI)
+        except (ValueError, ArithmeticError) as exc:  # LinAlgError is a ValueError
+            if not degraded:
+                raise
+            if say is not None:
+                reason = " ".join(f"{type(exc).__name__}: {exc}".split())
+                say(f"{file_name} not drawn: the run is degraded ({reason})")
+            continue
         written.append(path)
     return written
