@@ -598,7 +598,10 @@ def test_errors_and_degraded_summaries_keep_their_status(tmp_path, monkeypatch):
     outcome = sweep_worker.run_task(task, bundle)
     assert (outcome.status, outcome.error) == ("error", "RuntimeError: the simulator blew up")
 
-    degraded_run = SimpleNamespace(summary={"status": "degraded", "ticks": 3})
+    reasons = ["3 ticks with a non-finite state", "policy x.py:P returned 2 invalid commands"]
+    degraded_run = SimpleNamespace(
+        summary={"status": "degraded", "ticks": 3, "status_reasons": reasons}
+    )
     monkeypatch.setattr(run_module, "run", lambda scenario, **_: degraded_run)
     degraded = sweep_worker.run_task(task, bundle)
     assert degraded.status == "degraded"
@@ -606,6 +609,8 @@ def test_errors_and_degraded_summaries_keep_their_status(tmp_path, monkeypatch):
     record(variants[1], degraded, tmp_path / "runs" / variants[1].hash)
     rows = table_rows(sweep, variants, tmp_path / "runs")
     assert [(r["status"], r.get("ticks")) for r in rows] == [("error", None), ("degraded", 3)]
+    assert rows[0]["error"] == "RuntimeError: the simulator blew up"
+    assert rows[1]["error"] == "; ".join(reasons)  # what the printout and results.csv say
 
 
 def test_sigint_keeps_what_is_done_and_exits_130(tmp_path, terminal_command):

@@ -4,7 +4,8 @@ Columns, in this order:
 
 - ``variant`` (index in the sweep, from 0), ``hash`` (its run folder), ``repeat``, ``seed``,
   ``status`` (``"ok"``, ``"bad_input"``, ``"error"``, or the summary's own ``status``),
-  ``error`` (one line, or empty), ``elapsed_s`` (wall time of the whole variant in its
+  ``error`` (the failure's message, or a degraded run's ``status_reasons``; one line, empty
+  for an ok run), ``elapsed_s`` (wall time of the whole variant in its
   worker: load, fit, simulate, summarise, [s]);
 - the axis values, one column per axis named by the axis: a number, string or boolean as
   it is, an array or table as a JSON string; an array of numbers also as ``NAME.0``,
@@ -98,7 +99,7 @@ def rows(
             "repeat": variant.repeat,
             "seed": variant.seed,
             "status": str(summary.get("status", "ok")),
-            "error": summary.get("error") or None,
+            "error": _error(summary),
             "elapsed_s": facts.get("elapsed_s"),
         }
         row.update(variant.columns(sweep.axes))
@@ -106,6 +107,17 @@ def rows(
             row[f"summary.{key}" if key in row else key] = value  # an axis named like a metric
         out.append(row)
     return out
+
+
+def _error(summary: dict[str, Any]) -> str | None:
+    """What went wrong with a variant: its failure's message, or for a run that finished
+    but not ``ok`` (``degraded``) its ``status_reasons`` joined; ``None`` for an ok run."""
+    if summary.get("error"):
+        return str(summary["error"])
+    reasons = summary.get("status_reasons")
+    if summary.get("status", "ok") != "ok" and isinstance(reasons, list) and reasons:
+        return "; ".join(map(str, reasons))
+    return None
 
 
 def to_arrow(table_rows: list[dict[str, Any]]) -> pa.Table:
