@@ -297,7 +297,11 @@ def test_no_figures_writes_the_frontier_table_and_removes_its_earlier_figure(
     shutil.copytree(swept, out, symlinks=True)
     path = swept.parent / "frontier_reduced.toml"
     assert cli_main(["sweep", str(path), "--out", str(out), "--workers", "1", "--no-figures"]) == 0
-    assert "0 run, 12 done before" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "0 run, 12 done before" in printed
+    # the printout names every table it wrote, the study's too
+    wrote = "results.parquet, results.csv, frontier.csv, frontier.md, 0 figure(s)"
+    assert f"wrote into {out}: {wrote}; removed 7 earlier figure(s) not drawn again\n" in printed
     assert (out / "frontier.csv").read_text() == (swept / "frontier.csv").read_text()
     assert (out / "frontier.md").read_text() == (swept / "frontier.md").read_text()
     assert not (out / "figures").exists()

@@ -200,8 +200,11 @@ def test_a_sweep_folder_is_not_a_run_folder(tmp_path):
     sweep = claim_folder(tmp_path / "sweep", "sweep")
     assert read_manifest(sweep)["kind"] == "sweep"
     assert claim_folder(tmp_path / "sweep", "sweep") == sweep  # claimed again: its own
-    with pytest.raises(InputError, match="sweep folder, not a run folder"):
+    with pytest.raises(InputError, match="is a sweep folder wam_mic wrote, not a run folder"):
         OutputFolder(sweep).__enter__()
+    run = _commit_run(tmp_path / "run", {"summary.json": "1"})
+    with pytest.raises(InputError, match="is a run folder wam_mic wrote, not a sweep folder"):
+        claim_folder(run, "sweep")
     user = tmp_path / "user"
     user.mkdir()
     (user / "a.txt").write_text("a")

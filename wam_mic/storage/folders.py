@@ -246,6 +246,12 @@ def _holds_only_a_run(folder: Path) -> bool:
 
 
 def _refuse_foreign(folder: Path, kind: str, option: str) -> None:
+    manifest = read_manifest(folder) if folder.is_dir() else None
+    if manifest is not None and manifest.get("kind") != kind:
+        raise InputError(
+            f"{option}: {folder} is a {manifest.get('kind')} folder wam_mic wrote, not a "
+            f"{kind} folder; choose another folder for the {kind}"
+        )
     foreign = foreign_file(folder, kind)
     if foreign is not None:
         raise InputError(

@@ -226,5 +226,6 @@ def _print_report(name: str, report: SweepReport) -> None:
     stale = [f"{figures_gone} earlier figure(s)"] if figures_gone else []
     stale += [p.name for p in report.removed if p.parent.name != "figures"]
     gone = f"; removed {', '.join(stale)} not drawn again" if stale else ""
-    wrote = f"results.parquet, results.csv, {figures} figure(s){gone}"
+    tables = [p.name for p in report.files if p.parent == report.out_dir]  # a study's too
+    wrote = ", ".join([*tables, f"{figures} figure(s)"]) + gone
     print(f"  wrote into {report.out_dir}: {wrote}")
