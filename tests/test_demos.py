@@ -119,3 +119,46 @@ def test_the_cli_writes_the_synthetic_demonstration_of_its_seed_and_rate(tmp_pat
     for name in ("time", "hand", "x", "xd"):
         np.testing.assert_array_equal(getattr(written, name), getattr(expected, name))
     assert main(["demos", "synthetic", str(out), "--rate", "-1"]) == 2
+
+
+def test_the_cli_never_overwrites_a_file_without_force_and_writes_the_format_its_suffix_names(
+    tmp_path, capsys
+):
+    from wam_mic.cli import main
+
+    mine = tmp_path / "mine.npz"
+    mine.write_bytes(b"mine")
+    assert main(["demos", "synthetic", str(mine)]) == 2
+    assert capsys.readouterr().err == f"wam-mic: error: {mine}: exists; --force overwrites it\n"
+    assert mine.read_bytes() == b"mine"
+    assert main(["demos", "synthetic", str(mine), "--force"]) == 0
+    assert load_demonstration(mine).meta.startswith("wam_mic.demos.synthetic")
+
+    # A suffix other than .npz or .csv is refused, the file left as it was: no NPZ bytes
+    # put into a file whose name says another format.
+    for name in ("notes", "notes.txt"):
+        (tmp_path / name).write_text("hi\n")
+        assert main(["demos", "synthetic", str(tmp_path / name), "--force"]) == 2
+        assert "OUT must end in .npz or .csv" in capsys.readouterr().err
+        assert (tmp_path / name).read_text() == "hi\n"
+    # A folder, or a path under a file, is refused before anything is written.
+    (tmp_path / "folder.npz").mkdir()
+    assert main(["demos", "synthetic", str(tmp_path / "folder.npz"), "--force"]) == 2
+    assert "is a folder; OUT names the file to write" in capsys.readouterr().err
+    assert main(["demos", "synthetic", str(tmp_path / "notes" / "d.npz")]) == 2
+    assert f"{tmp_path / 'notes'} is a file, not a folder" in capsys.readouterr().err
+
+    # .csv writes the CSV the loader reads back, the same float64 values.
+    out = tmp_path / "demo.CSV"
+    assert main(["demos", "synthetic", str(out), "--seed", "3", "--rate", "50"]) == 0
+    assert out.read_text().splitlines()[0] == ",".join(CSV_COLUMNS)
+    written, expected = load_demonstration(out), bag_carrying_demonstration(3, 50.0)
+    for name in ("time", "hand", "x", "xd"):
+        np.testing.assert_array_equal(getattr(written, name), getattr(expected, name))
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "demo.CSV",
+        "folder.npz",
+        "mine.npz",
+        "notes",
+        "notes.txt",
+    ]

@@ -113,9 +113,13 @@ def _parser() -> argparse.ArgumentParser:
         "--robot", default="wam", help="the arm taught, by name (default: wam; see `robot list`)"
     )
     synthetic = demo_commands.add_parser(
-        "synthetic", help="write a seeded synthetic demonstration (no physics) to an NPZ file"
+        "synthetic",
+        help="write a seeded synthetic demonstration (no physics) to an NPZ or CSV file",
     )
-    synthetic.add_argument("out", type=Path, metavar="OUT", help="NPZ file to write")
+    synthetic.add_argument(
+        "out", type=Path, metavar="OUT", help="file to write, its format by suffix: .npz or .csv"
+    )
+    synthetic.add_argument("--force", action="store_true", help="overwrite an existing OUT")
     synthetic.add_argument("--seed", type=int, default=0, help="generator seed (default: 0)")
     synthetic.add_argument(
         "--rate", type=float, default=100.0, help="sample rate [Hz] (default: 100)"
@@ -334,10 +338,45 @@ def _demos(args) -> int:
     return EXIT_OK
 
 
+DEMONSTRATION_SUFFIXES = (".npz", ".csv")
+"""The suffixes ``demos synthetic`` writes (any case), the formats
+:func:`wam_mic.demos.load_demonstration` reads."""
+
+
+def _check_parents(path: Path, field: str) -> None:
+    """Raise :class:`InputError` naming ``field`` unless ``path`` is a name a file or
+    folder can take: no NUL byte, and its nearest existing ancestor a folder."""
+    if "\0" in str(path):
+        raise InputError(f"{field}: {str(path)!r} holds a NUL byte")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise InputError(f"{field}: {path}: {parent} is a file, not a folder")
+            return
+
+
+def _check_target(path: Path, force: bool, field: str) -> None:
+    """Raise :class:`InputError` unless the file ``path`` may be written: its parents as
+    :func:`_check_parents` asks, not a folder, and not an existing file without ``force``."""
+    _check_parents(path, field)
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder; {field} names the file to write")
+    if path.exists() and not force:
+        raise InputError(f"{path}: exists; --force overwrites it")
+
+
 def _synthetic(args) -> int:
+    """``demos synthetic OUT``: write the seeded synthetic demonstration to ``OUT``, an NPZ
+    or a CSV by its suffix; an existing ``OUT`` is overwritten only with ``--force``."""
     from wam_mic._validate import positive_scalar, seed
     from wam_mic.demos.synthetic import bag_carrying_demonstration
 
+    if args.out.suffix.lower() not in DEMONSTRATION_SUFFIXES:
+        raise InputError(
+            f"{args.out}: OUT must end in .npz or .csv (the format written), "
+            f"got {args.out.suffix or 'no suffix'}"
+        )
+    _check_target(args.out, args.force, "OUT")
     rate = positive_scalar(args.rate, "--rate")
     path = bag_carrying_demonstration(seed(args.seed, "--seed"), rate).save(args.out)
     print(f"wrote {path}")

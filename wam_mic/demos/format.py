@@ -14,7 +14,8 @@ key        shape    unit    meaning
 
 plus an optional 0-d string array ``meta`` (free text: how it was made, the seed). A CSV file
 with the header ``time,hand_1,hand_2,hand_3,x_1,x_2,x_3,xd_1,xd_2,xd_3`` is imported by
-:func:`load_demonstration` as well.
+:func:`load_demonstration` as well, and :meth:`Demonstration.save` writes one for a ``.csv``
+name (without ``meta``).
 """
 
 from __future__ import annotations
@@ -64,16 +65,23 @@ class Demonstration:
         return float(self.time[-1] - self.time[0])
 
     def save(self, path: str | os.PathLike) -> Path:
-        """Write the NPZ file ``path`` (folders created) whole or not at all
+        """Write ``path`` (folders created) whole or not at all
         (:func:`wam_mic.storage.atomic_path`); return it.
+
+        The format is the one :func:`load_demonstration` reads from that name: a CSV of
+        :data:`CSV_COLUMNS` for a ``.csv`` suffix (any case; each number in its shortest
+        round-trip form, so the loader reads back the same float64 values; :attr:`meta` is
+        not kept, a CSV has no place for it), an NPZ otherwise.
 
         Raises:
             StorageError: the write failed (disk full, a file-size limit, permission); the
                 message names ``path``, which is left as it was.
         """
-        from wam_mic.storage import atomic_path
+        from wam_mic.storage import atomic_path, write_text
 
         path = Path(path)
+        if path.suffix.lower() == ".csv":
+            return write_text(path, self.csv_text())
         # An open file rather than a name: np.savez would append ".npz" to a name without it.
         with atomic_path(path) as tmp, open(tmp, "wb") as stream:
             np.savez(
@@ -85,6 +93,15 @@ class Demonstration:
                 meta=np.array(self.meta),
             )
         return path
+
+    def csv_text(self) -> str:
+        """The demonstration as CSV text: the header :data:`CSV_COLUMNS`, then one row a
+        sample, ``\\n``-terminated, each number as Python's ``repr`` of its float64 (the
+        shortest text that reads back as the same value; at most
+        :data:`CSV_MAX_LINE_BYTES` a row)."""
+        table = np.column_stack([self.time, self.hand, self.x, self.xd])
+        rows = (",".join(map(repr, row)) for row in table.tolist())
+        return "\n".join([",".join(CSV_COLUMNS), *rows]) + "\n"
 
 
 def validate_arrays(time, hand, x, xd, *, source: str) -> None:

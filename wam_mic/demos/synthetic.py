@@ -11,7 +11,7 @@ sideways sway, and a small physiological tremor (8-12 Hz) on the hand that the b
 before it reaches the EE. The whole demonstration is finally translated so that one hand sample
 lies exactly on :data:`DEMONSTRATED_POINT`, from which the paper's p1, p2, p3 are measured.
 
-``wam-mic demos synthetic OUT.npz`` writes one.
+``wam-mic demos synthetic OUT.npz`` (or ``OUT.csv``) writes one.
 """
 
 from __future__ import annotations
