@@ -162,3 +162,26 @@ def test_the_cli_never_overwrites_a_file_without_force_and_writes_the_format_its
         "notes",
         "notes.txt",
     ]
+
+
+def test_the_cli_refuses_a_rate_outside_two_to_max_samples_samples(tmp_path, capsys):
+    from wam_mic.cli import main
+    from wam_mic.demos.format import MAX_SAMPLES
+    from wam_mic.demos.synthetic import rate_bounds
+
+    low, high = rate_bounds()
+    assert (low, high) == (0.125, 249_999.875)  # as `demos synthetic --help` gives them
+    out = tmp_path / "demo.npz"
+    # 1e-9 Hz gave no sample (an IndexError traceback), 1e9 Hz asked for 59.6 GiB.
+    for rate in ("1e-9", "0.1249", "250000", "1e9", "nan", "inf", "0", "-1"):
+        assert main(["demos", "synthetic", str(out), "--rate", rate]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("wam-mic: error: --rate: ") and err.count("\n") == 1, err
+        if rate not in ("nan", "inf"):
+            assert "from 0.125 to 249999.875 Hz" in err and "MAX_SAMPLES" in err
+    assert not out.exists()
+    assert main(["demos", "synthetic", str(out), "--rate", str(low)]) == 0
+    assert len(load_demonstration(out)) == 2
+    assert len(bag_carrying_demonstration(0, high).time) == MAX_SAMPLES
+    with pytest.raises(InputError, match=r"^rate: must be from"):
+        bag_carrying_demonstration(0, high * (1 + 1e-12))

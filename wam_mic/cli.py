@@ -122,7 +122,10 @@ def _parser() -> argparse.ArgumentParser:
     synthetic.add_argument("--force", action="store_true", help="overwrite an existing OUT")
     synthetic.add_argument("--seed", type=int, default=0, help="generator seed (default: 0)")
     synthetic.add_argument(
-        "--rate", type=float, default=100.0, help="sample rate [Hz] (default: 100)"
+        "--rate",
+        type=float,
+        default=100.0,
+        help="sample rate [Hz], 0.125 to 249999.875 (2 to MAX_SAMPLES samples; default: 100)",
     )
 
     robot = commands.add_parser("robot", help="the arms wam_mic knows")
@@ -368,8 +371,8 @@ def _check_target(path: Path, force: bool, field: str) -> None:
 def _synthetic(args) -> int:
     """``demos synthetic OUT``: write the seeded synthetic demonstration to ``OUT``, an NPZ
     or a CSV by its suffix; an existing ``OUT`` is overwritten only with ``--force``."""
-    from wam_mic._validate import positive_scalar, seed
-    from wam_mic.demos.synthetic import bag_carrying_demonstration
+    from wam_mic._validate import seed
+    from wam_mic.demos.synthetic import bag_carrying_demonstration, check_rate
 
     if args.out.suffix.lower() not in DEMONSTRATION_SUFFIXES:
         raise InputError(
@@ -377,7 +380,7 @@ def _synthetic(args) -> int:
             f"got {args.out.suffix or 'no suffix'}"
         )
     _check_target(args.out, args.force, "OUT")
-    rate = positive_scalar(args.rate, "--rate")
+    rate = check_rate(args.rate, "--rate")
     path = bag_carrying_demonstration(seed(args.seed, "--seed"), rate).save(args.out)
     print(f"wrote {path}")
     return EXIT_OK

@@ -21,7 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wam_mic.demos.format import Demonstration
+from wam_mic._validate import finite_scalar
+from wam_mic.demos.format import MAX_SAMPLES, Demonstration
+from wam_mic.errors import InputError
 
 DEMONSTRATED_POINT = np.array([0.9162, 0.1053, -0.1760])
 """The demonstrated hand position [m] from which p1, p2, p3 lie 0.1, 0.2, 0.5 m along -x1."""
@@ -147,6 +149,31 @@ def scripted_motion(seed: int = 0, script: BagCarryingScript | None = None) -> S
     return dataclasses.replace(motion, shift=shift)
 
 
+def rate_bounds(script: BagCarryingScript | None = None) -> tuple[float, float]:
+    """The lowest and highest sample rate [Hz] of a demonstration of ``script``: its
+    ``round(duration * rate) + 1`` samples are at least 2 (a start and an end, what a
+    demonstration needs) and at most :data:`~wam_mic.demos.format.MAX_SAMPLES` (what a
+    demonstration file may hold): ``1 / duration`` and ``(MAX_SAMPLES - 1) / duration``,
+    0.125 Hz and 249,999.875 Hz for the default 8 s."""
+    duration = (script or BagCarryingScript()).duration
+    return 1.0 / duration, (MAX_SAMPLES - 1) / duration
+
+
+def check_rate(rate, field: str, script: BagCarryingScript | None = None) -> float:
+    """Return ``rate`` [Hz] as a float, or raise :class:`InputError` naming ``field`` and
+    the admissible range unless it is within :func:`rate_bounds` of ``script``."""
+    value = finite_scalar(rate, field)
+    low, high = rate_bounds(script)
+    if not low <= value <= high:
+        duration = (script or BagCarryingScript()).duration
+        raise InputError(
+            f"{field}: must be from {low:.10g} to {high:.10g} Hz (at least 2 and at most "
+            f"MAX_SAMPLES = {MAX_SAMPLES:,} samples over the demonstration's {duration:g} s), "
+            f"got {rate!r}"
+        )
+    return value
+
+
 def bag_carrying_demonstration(
     seed: int = 0, rate: float = 100.0, script: BagCarryingScript | None = None
 ) -> Demonstration:
@@ -154,13 +181,18 @@ def bag_carrying_demonstration(
 
     Args:
         seed: seed of the variability (``numpy.random.default_rng``).
-        rate: sample rate [Hz].
+        rate: sample rate [Hz], within :func:`rate_bounds` (at least 2 samples, at most
+            :data:`~wam_mic.demos.format.MAX_SAMPLES`).
         script: the nominal motion; the defaults give ~8 s from below the table to its side.
 
     Returns:
         The demonstration, hand and EE in the task frame; EE velocities are central finite
         differences of the sampled EE positions, as a recording would give them.
+
+    Raises:
+        InputError: ``rate`` is outside :func:`rate_bounds`, before anything is computed.
     """
+    rate = check_rate(rate, "rate", script)
     motion = scripted_motion(seed, script)
     time = np.arange(round(motion.script.duration * rate) + 1) / rate
     x = motion.ee(time)
