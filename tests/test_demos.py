@@ -185,3 +185,49 @@ def test_the_cli_refuses_a_rate_outside_two_to_max_samples_samples(tmp_path, cap
     assert len(bag_carrying_demonstration(0, high).time) == MAX_SAMPLES
     with pytest.raises(InputError, match=r"^rate: must be from"):
         bag_carrying_demonstration(0, high * (1 + 1e-12))
+
+
+class _Recorder:
+    """A stand-in for :func:`wam_mic.sim.teaching.record_demonstration`: each demonstration
+    the synthetic one of its seed. ``seeds``: those recorded, in order; ``stop = (n,
+    exception)`` raises ``exception`` instead of the n-th recording (0-based)."""
+
+    def __init__(self) -> None:
+        self.seeds: list[int] = []
+        self.stop: tuple[int, BaseException] | None = None
+
+    def __call__(self, seed, *, scene):
+        if self.stop is not None and len(self.seeds) == self.stop[0]:
+            raise self.stop[1]
+        self.seeds.append(seed)
+        return bag_carrying_demonstration(seed)
+
+
+@pytest.fixture
+def recorded(monkeypatch):
+    """``demos record`` without MuJoCo: the scene a stand-in, the recordings a
+    :class:`_Recorder`'s."""
+    import wam_mic.sim.scene
+    import wam_mic.sim.teaching
+
+    recorder = _Recorder()
+    monkeypatch.setattr(wam_mic.sim.scene, "build_scene", lambda config: object())
+    monkeypatch.setattr(wam_mic.sim.teaching, "record_demonstration", recorder)
+    return recorder
+
+
+def test_demos_record_checks_every_seed_before_recording_any(tmp_path, capsys, recorded):
+    from wam_mic.cli import main
+
+    # Before, seed 3 was recorded and -5 then failed with a ValueError traceback, exit 1.
+    assert main(["demos", "record", "--out", str(tmp_path / "d"), "--seeds", "3", "-5"]) == 2
+    assert capsys.readouterr().err == (
+        "wam-mic: error: --seeds: must be an integer from 0 to 2**63 - 1, got -5\n"
+    )
+    assert recorded.seeds == [] and not (tmp_path / "d").exists()
+    assert main(["demos", "record", "--out", str(tmp_path / "d"), "--seeds", "3", "4"]) == 0
+    assert recorded.seeds == [3, 4]
+    assert sorted(p.name for p in (tmp_path / "d").iterdir()) == [
+        "transport_demo_3.npz",
+        "transport_demo_4.npz",
+    ]

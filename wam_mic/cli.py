@@ -322,6 +322,10 @@ def _list(args) -> int:
 def _demos(args) -> int:
     if args.demos_command == "synthetic":
         return _synthetic(args)
+    from wam_mic._validate import seed as check_seed
+
+    for seed in args.seeds:  # all of them before any is recorded
+        check_seed(seed, "--seeds")
     out_dir = args.out
     targets = [out_dir / f"{args.prefix}_{seed}.npz" for seed in args.seeds]
     existing = [str(path) for path in targets if path.exists()]
