@@ -231,3 +231,31 @@ def test_demos_record_checks_every_seed_before_recording_any(tmp_path, capsys, r
         "transport_demo_3.npz",
         "transport_demo_4.npz",
     ]
+
+
+def test_demos_record_refuses_paths_it_cannot_write_before_recording(tmp_path, capsys, recorded):
+    """Before, a path under a file and a target that is a folder failed with exit 1 after
+    the simulation, and ``--prefix ../escaped`` wrote beside ``--out``."""
+    from wam_mic.cli import main
+
+    (tmp_path / "file").write_text("mine\n")
+    (tmp_path / "d" / "transport_demo_0.npz").mkdir(parents=True)
+    cases = {
+        ("--out", str(tmp_path / "file" / "sub")): f"{tmp_path / 'file'} is a file, not a folder",
+        ("--out", str(tmp_path / "file")): f"--out: {tmp_path / 'file'} is not a folder",
+        ("--out", str(tmp_path / "d"), "--force"): "is a folder; --force overwrites only files",
+        ("--out", str(tmp_path / "d"), "--prefix", "../escaped"): "--prefix: '../escaped'",
+        ("--out", str(tmp_path / "d"), "--prefix", "a/b"): "without a path separator",
+        ("--out", str(tmp_path / "d"), "--prefix", ".."): "--prefix: '..' must be",
+    }
+    for options, message in cases.items():
+        assert main(["demos", "record", "--seeds", "0", "1", *options]) == 2, options
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1, err
+    assert recorded.seeds == []
+    assert (tmp_path / "file").read_text() == "mine\n"
+    assert sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*")) == [
+        "d",
+        "d/transport_demo_0.npz",
+        "file",
+    ]

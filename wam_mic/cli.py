@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import errno
+import os
 import shlex
 import signal
 import sys
@@ -319,20 +320,39 @@ def _list(args) -> int:
     return EXIT_OK
 
 
+PATH_SEPARATORS = frozenset(sep for sep in ("/", os.sep, os.altsep) if sep)
+
+
 def _demos(args) -> int:
+    """``demos record``: record one demonstration per seed into ``--out`` as
+    ``PREFIX_SEED.npz``; ``demos synthetic``: :func:`_synthetic`. Every argument and every
+    target is checked before the scene is built: a seed outside 0..2**63 - 1, a prefix
+    with a path separator or ``..`` (it would name a file outside ``--out``), an ``--out``
+    that is a file or under one, a target that is a folder, or (without ``--force``) an
+    existing target is exit 2, nothing written."""
     if args.demos_command == "synthetic":
         return _synthetic(args)
     from wam_mic._validate import seed as check_seed
 
+    prefix = args.prefix
+    if PATH_SEPARATORS & set(prefix) or ".." in prefix or "\0" in prefix:
+        raise InputError(
+            f"--prefix: {prefix!r} must be a file name prefix, without a path separator, "
+            "'..' or a NUL byte (the files go into --out)"
+        )
     for seed in args.seeds:  # all of them before any is recorded
         check_seed(seed, "--seeds")
     out_dir = args.out
-    targets = [out_dir / f"{args.prefix}_{seed}.npz" for seed in args.seeds]
+    _check_parents(out_dir, "--out")
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError(f"--out: {out_dir} is not a folder")
+    targets = [out_dir / f"{prefix}_{seed}.npz" for seed in args.seeds]
+    for path in targets:
+        if path.is_dir():
+            raise InputError(f"{path}: is a folder; --force overwrites only files")
     existing = [str(path) for path in targets if path.exists()]
     if existing and not args.force:
         raise InputError(f"{existing[0]}: exists; --force overwrites it")
-    if out_dir.exists() and not out_dir.is_dir():
-        raise InputError(f"--out: {out_dir} is not a folder")
     from wam_mic.robot import robot_description
     from wam_mic.sim.scene import SceneConfig, build_scene
     from wam_mic.sim.teaching import record_demonstration
