@@ -259,3 +259,35 @@ def test_demos_record_refuses_paths_it_cannot_write_before_recording(tmp_path, c
         "d/transport_demo_0.npz",
         "file",
     ]
+
+
+def test_an_interrupted_demos_record_says_which_files_it_wrote(tmp_path, capsys, recorded):
+    """Before, SIGINT after three seeds said "interrupted before the simulation started;
+    nothing written" beside the three files."""
+    from wam_mic.cli import Terminated, main
+
+    out = tmp_path / "d"
+    seeds = ["--seeds", "0", "1", "2", "3", "4", "5", "6", "7"]
+    recorded.stop = (3, KeyboardInterrupt())
+    assert main(["demos", "record", "--out", str(out), *seeds]) == 130
+    assert capsys.readouterr().err == (
+        f"wam-mic: interrupted: 3 of 8 demonstrations recorded, each whole, in "
+        f"{out / 'transport_demo_<seed>.npz'} (seeds 0 1 2); record the rest with "
+        "--seeds 3 4 5 6 7\n"
+    )
+    assert sorted(p.name for p in out.iterdir()) == [f"transport_demo_{s}.npz" for s in range(3)]
+    for seed in range(3):
+        assert len(load_demonstration(out / f"transport_demo_{seed}.npz")) == 801
+
+    recorded.seeds.clear()
+    recorded.stop = (1, Terminated())
+    assert main(["demos", "record", "--out", str(out), "--seeds", "3", "4"]) == 143
+    assert "wam-mic: terminated: 1 of 2 demonstrations recorded" in capsys.readouterr().err
+
+    recorded.seeds.clear()
+    recorded.stop = (0, KeyboardInterrupt())
+    assert main(["demos", "record", "--out", str(tmp_path / "e"), "--seeds", "0"]) == 130
+    assert capsys.readouterr().err == (
+        "wam-mic: interrupted; no demonstration recorded; nothing written\n"
+    )
+    assert not (tmp_path / "e").exists()

@@ -358,11 +358,38 @@ def _demos(args) -> int:
     from wam_mic.sim.teaching import record_demonstration
 
     robot_description(args.robot, "--robot")
-    scene = build_scene(SceneConfig(robot=args.robot, hand_impedance=None))
-    for seed, path in zip(args.seeds, targets, strict=True):
-        record_demonstration(seed, scene=scene).save(path)
-        print(f"recorded seed {seed}: {path}")
+    recorded: list[int] = []
+    try:
+        scene = build_scene(SceneConfig(robot=args.robot, hand_impedance=None))
+        for seed, path in zip(args.seeds, targets, strict=True):
+            record_demonstration(seed, scene=scene).save(path)
+            recorded.append(seed)
+            print(f"recorded seed {seed}: {path}")
+    except (KeyboardInterrupt, Terminated) as exc:
+        word, code = (
+            ("interrupted", EXIT_SIGINT)
+            if isinstance(exc, KeyboardInterrupt)
+            else ("terminated", EXIT_SIGTERM)
+        )
+        print(f"wam-mic: {word}{_recorded_on_disk(args, recorded)}", file=sys.stderr)
+        return code
     return EXIT_OK
+
+
+def _recorded_on_disk(args, recorded: list[int]) -> str:
+    """What an interrupted ``demos record`` leaves, as the end of the sentence that starts
+    "interrupted" (or "terminated"), punctuated as ``sweep`` words it: the files of
+    the seeds ``recorded`` (each whole: :meth:`~wam_mic.demos.Demonstration.save` writes
+    atomically; a file being written when the signal came is left as it was) and the
+    ``--seeds`` that would record the rest."""
+    if not recorded:
+        return "; no demonstration recorded; nothing written"
+    pattern = args.out / f"{args.prefix}_<seed>.npz"
+    rest = " ".join(str(seed) for seed in args.seeds[len(recorded) :])
+    return (
+        f": {len(recorded)} of {len(args.seeds)} demonstrations recorded, each whole, in "
+        f"{pattern} (seeds {' '.join(map(str, recorded))}); record the rest with --seeds {rest}"
+    )
 
 
 DEMONSTRATION_SUFFIXES = (".npz", ".csv")
@@ -475,7 +502,8 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit code: 0 success, 1 the environment refused a write
     (disk full, a file-size limit, permission: one line, the previous outputs intact),
     2 bad input, 3 a run that went wrong (its summary says why), 130 on SIGINT and 143 on
-    SIGTERM (nothing written)."""
+    SIGTERM (nothing written; ``sweep`` and ``demos record`` keep what they finished and
+    say what and where)."""
     args = _parser().parse_args(argv)
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
