@@ -291,3 +291,30 @@ def test_an_interrupted_demos_record_says_which_files_it_wrote(tmp_path, capsys,
         "wam-mic: interrupted; no demonstration recorded; nothing written\n"
     )
     assert not (tmp_path / "e").exists()
+
+
+def test_docs_cli_md_documents_every_option_of_demos_record_and_synthetic(repo_root):
+    """Each option, with the metavar ``--help`` gives it, is a row of the Demonstrations
+    section's tables and is in the command's line of the command table."""
+    import argparse
+
+    from wam_mic.cli import _parser
+
+    def subcommands(parser):
+        (action,) = (a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        return action.choices
+
+    text = (repo_root / "docs" / "cli.md").read_text()
+    section = text[text.index("\n## Demonstrations\n") :]
+    for name, parser in subcommands(subcommands(_parser())["demos"]).items():
+        (usage,) = (
+            line for line in text.splitlines() if line.startswith(f"| `wam-mic demos {name} ")
+        )
+        for action in parser._actions:
+            if isinstance(action, argparse._HelpAction):
+                continue
+            token = action.option_strings[0] if action.option_strings else action.metavar
+            if action.option_strings and action.nargs != 0:
+                token += f" {action.metavar}"
+            assert f"\n| `{token}" in section, (name, token)
+            assert token in usage, (name, token)

@@ -104,14 +104,31 @@ def _parser() -> argparse.ArgumentParser:
     record = demo_commands.add_parser(
         "record", help="record kinesthetic demonstrations of the bag transport in MuJoCo"
     )
-    record.add_argument("--out", type=Path, default=Path("demos"), help="folder (default: ./demos)")
-    record.add_argument("--force", action="store_true", help="overwrite existing files")
     record.add_argument(
-        "--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4], help="one demonstration each"
+        "--out", type=Path, default=Path("demos"), metavar="DIR", help="folder (default: ./demos)"
     )
-    record.add_argument("--prefix", default="transport_demo", help="file name prefix")
     record.add_argument(
-        "--robot", default="wam", help="the arm taught, by name (default: wam; see `robot list`)"
+        "--force", action="store_true", help="overwrite existing files (never a folder)"
+    )
+    record.add_argument(
+        "--seeds",
+        type=int,
+        nargs="+",
+        default=[0, 1, 2, 3, 4],
+        metavar="N",
+        help="one demonstration each, 0 to 2**63 - 1 (default: 0 1 2 3 4)",
+    )
+    record.add_argument(
+        "--prefix",
+        default="transport_demo",
+        metavar="P",
+        help="file name prefix: DIR/P_SEED.npz (default: transport_demo)",
+    )
+    record.add_argument(
+        "--robot",
+        default="wam",
+        metavar="NAME",
+        help="the arm taught, by name (default: wam; see `robot list`)",
     )
     synthetic = demo_commands.add_parser(
         "synthetic",
@@ -121,11 +138,14 @@ def _parser() -> argparse.ArgumentParser:
         "out", type=Path, metavar="OUT", help="file to write, its format by suffix: .npz or .csv"
     )
     synthetic.add_argument("--force", action="store_true", help="overwrite an existing OUT")
-    synthetic.add_argument("--seed", type=int, default=0, help="generator seed (default: 0)")
+    synthetic.add_argument(
+        "--seed", type=int, default=0, metavar="N", help="generator seed (default: 0)"
+    )
     synthetic.add_argument(
         "--rate",
         type=float,
         default=100.0,
+        metavar="HZ",
         help="sample rate [Hz], 0.125 to 249999.875 (2 to MAX_SAMPLES samples; default: 100)",
     )
 
