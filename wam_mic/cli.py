@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import errno
+import os
 import shlex
 import signal
 import sys
@@ -103,22 +104,49 @@ def _parser() -> argparse.ArgumentParser:
     record = demo_commands.add_parser(
         "record", help="record kinesthetic demonstrations of the bag transport in MuJoCo"
     )
-    record.add_argument("--out", type=Path, default=Path("demos"), help="folder (default: ./demos)")
-    record.add_argument("--force", action="store_true", help="overwrite existing files")
     record.add_argument(
-        "--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4], help="one demonstration each"
+        "--out", type=Path, default=Path("demos"), metavar="DIR", help="folder (default: ./demos)"
     )
-    record.add_argument("--prefix", default="transport_demo", help="file name prefix")
     record.add_argument(
-        "--robot", default="wam", help="the arm taught, by name (default: wam; see `robot list`)"
+        "--force", action="store_true", help="overwrite existing files (never a folder)"
+    )
+    record.add_argument(
+        "--seeds",
+        type=int,
+        nargs="+",
+        default=[0, 1, 2, 3, 4],
+        metavar="N",
+        help="one demonstration each, 0 to 2**63 - 1 (default: 0 1 2 3 4)",
+    )
+    record.add_argument(
+        "--prefix",
+        default="transport_demo",
+        metavar="P",
+        help="file name prefix: DIR/P_SEED.npz (default: transport_demo)",
+    )
+    record.add_argument(
+        "--robot",
+        default="wam",
+        metavar="NAME",
+        help="the arm taught, by name (default: wam; see `robot list`)",
     )
     synthetic = demo_commands.add_parser(
-        "synthetic", help="write a seeded synthetic demonstration (no physics) to an NPZ file"
+        "synthetic",
+        help="write a seeded synthetic demonstration (no physics) to an NPZ or CSV file",
     )
-    synthetic.add_argument("out", type=Path, metavar="OUT", help="NPZ file to write")
-    synthetic.add_argument("--seed", type=int, default=0, help="generator seed (default: 0)")
     synthetic.add_argument(
-        "--rate", type=float, default=100.0, help="sample rate [Hz] (default: 100)"
+        "out", type=Path, metavar="OUT", help="file to write, its format by suffix: .npz or .csv"
+    )
+    synthetic.add_argument("--force", action="store_true", help="overwrite an existing OUT")
+    synthetic.add_argument(
+        "--seed", type=int, default=0, metavar="N", help="generator seed (default: 0)"
+    )
+    synthetic.add_argument(
+        "--rate",
+        type=float,
+        default=100.0,
+        metavar="HZ",
+        help="sample rate [Hz], 0.125 to 249999.875 (2 to MAX_SAMPLES samples; default: 100)",
     )
 
     robot = commands.add_parser("robot", help="the arms wam_mic knows")
@@ -314,33 +342,118 @@ def _list(args) -> int:
     return EXIT_OK
 
 
+PATH_SEPARATORS = frozenset(sep for sep in ("/", os.sep, os.altsep) if sep)
+
+
 def _demos(args) -> int:
+    """``demos record``: record one demonstration per seed into ``--out`` as
+    ``PREFIX_SEED.npz``; ``demos synthetic``: :func:`_synthetic`. Every argument and every
+    target is checked before the scene is built: a seed outside 0..2**63 - 1, a prefix
+    with a path separator or ``..`` (it would name a file outside ``--out``), an ``--out``
+    that is a file or under one, a target that is a folder, or (without ``--force``) an
+    existing target is exit 2, nothing written."""
     if args.demos_command == "synthetic":
         return _synthetic(args)
+    from wam_mic._validate import seed as check_seed
+
+    prefix = args.prefix
+    if PATH_SEPARATORS & set(prefix) or ".." in prefix or "\0" in prefix:
+        raise InputError(
+            f"--prefix: {prefix!r} must be a file name prefix, without a path separator, "
+            "'..' or a NUL byte (the files go into --out)"
+        )
+    for seed in args.seeds:  # all of them before any is recorded
+        check_seed(seed, "--seeds")
     out_dir = args.out
-    targets = [out_dir / f"{args.prefix}_{seed}.npz" for seed in args.seeds]
+    _check_parents(out_dir, "--out")
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError(f"--out: {out_dir} is not a folder")
+    targets = [out_dir / f"{prefix}_{seed}.npz" for seed in args.seeds]
+    for path in targets:
+        if path.is_dir():
+            raise InputError(f"{path}: is a folder; --force overwrites only files")
     existing = [str(path) for path in targets if path.exists()]
     if existing and not args.force:
         raise InputError(f"{existing[0]}: exists; --force overwrites it")
-    if out_dir.exists() and not out_dir.is_dir():
-        raise InputError(f"--out: {out_dir} is not a folder")
     from wam_mic.robot import robot_description
     from wam_mic.sim.scene import SceneConfig, build_scene
     from wam_mic.sim.teaching import record_demonstration
 
     robot_description(args.robot, "--robot")
-    scene = build_scene(SceneConfig(robot=args.robot, hand_impedance=None))
-    for seed, path in zip(args.seeds, targets, strict=True):
-        record_demonstration(seed, scene=scene).save(path)
-        print(f"recorded seed {seed}: {path}")
+    recorded: list[int] = []
+    try:
+        scene = build_scene(SceneConfig(robot=args.robot, hand_impedance=None))
+        for seed, path in zip(args.seeds, targets, strict=True):
+            record_demonstration(seed, scene=scene).save(path)
+            recorded.append(seed)
+            print(f"recorded seed {seed}: {path}")
+    except (KeyboardInterrupt, Terminated) as exc:
+        word, code = (
+            ("interrupted", EXIT_SIGINT)
+            if isinstance(exc, KeyboardInterrupt)
+            else ("terminated", EXIT_SIGTERM)
+        )
+        print(f"wam-mic: {word}{_recorded_on_disk(args, recorded)}", file=sys.stderr)
+        return code
     return EXIT_OK
 
 
-def _synthetic(args) -> int:
-    from wam_mic._validate import positive_scalar, seed
-    from wam_mic.demos.synthetic import bag_carrying_demonstration
+def _recorded_on_disk(args, recorded: list[int]) -> str:
+    """What an interrupted ``demos record`` leaves, as the end of the sentence that starts
+    "interrupted" (or "terminated"), punctuated as ``sweep`` words it: the files of
+    the seeds ``recorded`` (each whole: :meth:`~wam_mic.demos.Demonstration.save` writes
+    atomically; a file being written when the signal came is left as it was) and the
+    ``--seeds`` that would record the rest."""
+    if not recorded:
+        return "; no demonstration recorded; nothing written"
+    pattern = args.out / f"{args.prefix}_<seed>.npz"
+    rest = " ".join(str(seed) for seed in args.seeds[len(recorded) :])
+    return (
+        f": {len(recorded)} of {len(args.seeds)} demonstrations recorded, each whole, in "
+        f"{pattern} (seeds {' '.join(map(str, recorded))}); record the rest with --seeds {rest}"
+    )
 
-    rate = positive_scalar(args.rate, "--rate")
+
+DEMONSTRATION_SUFFIXES = (".npz", ".csv")
+"""The suffixes ``demos synthetic`` writes (any case), the formats
+:func:`wam_mic.demos.load_demonstration` reads."""
+
+
+def _check_parents(path: Path, field: str) -> None:
+    """Raise :class:`InputError` naming ``field`` unless ``path`` is a name a file or
+    folder can take: no NUL byte, and its nearest existing ancestor a folder."""
+    if "\0" in str(path):
+        raise InputError(f"{field}: {str(path)!r} holds a NUL byte")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise InputError(f"{field}: {path}: {parent} is a file, not a folder")
+            return
+
+
+def _check_target(path: Path, force: bool, field: str) -> None:
+    """Raise :class:`InputError` unless the file ``path`` may be written: its parents as
+    :func:`_check_parents` asks, not a folder, and not an existing file without ``force``."""
+    _check_parents(path, field)
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder; {field} names the file to write")
+    if path.exists() and not force:
+        raise InputError(f"{path}: exists; --force overwrites it")
+
+
+def _synthetic(args) -> int:
+    """``demos synthetic OUT``: write the seeded synthetic demonstration to ``OUT``, an NPZ
+    or a CSV by its suffix; an existing ``OUT`` is overwritten only with ``--force``."""
+    from wam_mic._validate import seed
+    from wam_mic.demos.synthetic import bag_carrying_demonstration, check_rate
+
+    if args.out.suffix.lower() not in DEMONSTRATION_SUFFIXES:
+        raise InputError(
+            f"{args.out}: OUT must end in .npz or .csv (the format written), "
+            f"got {args.out.suffix or 'no suffix'}"
+        )
+    _check_target(args.out, args.force, "OUT")
+    rate = check_rate(args.rate, "--rate")
     path = bag_carrying_demonstration(seed(args.seed, "--seed"), rate).save(args.out)
     print(f"wrote {path}")
     return EXIT_OK
@@ -411,7 +524,8 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit code: 0 success, 1 the environment refused a write
     (disk full, a file-size limit, permission: one line, the previous outputs intact),
     2 bad input, 3 a run that went wrong (its summary says why), 130 on SIGINT and 143 on
-    SIGTERM (nothing written)."""
+    SIGTERM (nothing written; ``sweep`` and ``demos record`` keep what they finished and
+    say what and where)."""
     args = _parser().parse_args(argv)
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
