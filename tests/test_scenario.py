@@ -87,3 +87,10 @@ def test_bad_scenarios_are_one_line_errors_naming_the_file_and_key(tmp_path, tex
 def test_unknown_scenario_name_lists_the_bundled_ones():
     with pytest.raises(InputError, match=r"no such scenario; bundled ones are .*transport"):
         load_scenario("no_such_scenario")
+
+
+def test_a_folder_named_like_a_scenario_does_not_hide_it(tmp_path, monkeypatch):
+    """``cd runs && wam-mic run transport``: ``runs/transport`` is the last run's output."""
+    (tmp_path / "transport_unit_mass").mkdir()
+    monkeypatch.chdir(tmp_path)
+    assert load_scenario("transport_unit_mass").name == "transport_unit_mass"

@@ -805,14 +805,16 @@ def find_scenario(name: str) -> Path | None:
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """Read a scenario by name (``"transport"``, looked up in ``$WAM_MIC_SCENARIOS`` then
-    among the bundled ones) or from a TOML file path.
+    among the bundled ones) or from a TOML file path. A name without ``.toml`` is a path
+    only when such a file exists: a folder of that name (``runs/transport``, a run's output)
+    does not hide the scenario.
 
     Raises:
         InputError: no such scenario, unreadable TOML, an unknown key, or a bad value; the
             message names the file and the key.
     """
     path = Path(name_or_path)
-    if path.suffix != ".toml" and not path.exists():
+    if path.suffix != ".toml" and not path.is_file():
         found = find_scenario(str(name_or_path))
         if found is None:
             where = f" or in ${SCENARIOS_ENV}" if os.environ.get(SCENARIOS_ENV) else ""
