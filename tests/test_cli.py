@@ -55,6 +55,30 @@ def test_view_of_a_missing_recording_is_bad_input(tmp_path, capsys):
     assert "no such recording" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize(
+    ("content", "says"),
+    [
+        (b"garbage\n", "not a Rerun recording (a Rerun .rrd starts with RRF)"),
+        (b"", "empty (a Rerun .rrd starts with RRF)"),
+        (None, "is a folder, not a recording"),
+    ],
+)
+def test_view_of_what_is_not_a_recording_is_bad_input_before_any_viewer(
+    tmp_path, capsys, monkeypatch, content, says
+):
+    from wam_mic.review import viewer
+
+    monkeypatch.setattr(viewer, "_start", lambda *a, **k: pytest.fail("a viewer started"))
+    path = tmp_path / "g.rrd"
+    if content is None:
+        path.mkdir()
+    else:
+        path.write_bytes(content)
+    assert main(["view", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"wam-mic: error: {path}: {says}") and err.count("\n") == 1, err
+
+
 def test_list_names_the_bundled_scenarios(capsys):
     assert main(["list"]) == 0
     listed = capsys.readouterr().out

@@ -231,6 +231,29 @@ def _answers(url: str) -> bool:
         return False
 
 
+RRD_MAGIC = b"RRF"
+"""How a Rerun ``.rrd`` file starts (``RRF`` and its format's version digit, ``RRF2`` today)."""
+
+
+def check_recording(path: str | os.PathLike) -> None:
+    """Raise :class:`InputError` naming ``path`` unless it is a file that starts as a Rerun
+    recording does (:data:`RRD_MAGIC`): missing, a folder, empty or another kind of file is
+    said before any viewer starts. Reads 4 bytes."""
+    file = Path(path)
+    if file.is_dir():
+        raise InputError(f"{path}: is a folder, not a recording (an .rrd file)")
+    if not file.is_file():
+        raise InputError(f"{path}: no such recording")
+    try:
+        with open(file, "rb") as stream:
+            head = stream.read(4)
+    except OSError as exc:
+        raise InputError(f"{path}: not readable ({exc.strerror})") from None
+    if not head.startswith(RRD_MAGIC):
+        what = "empty" if not head else "not a Rerun recording"
+        raise InputError(f"{path}: {what} (a Rerun .rrd starts with {RRD_MAGIC.decode()})")
+
+
 def serve(
     path: str | os.PathLike | None = None,
     *,
@@ -258,13 +281,12 @@ def serve(
             for a server whose lifetime is one call, such as :func:`view`'s.
 
     Raises:
-        InputError: ``path`` is not a file.
+        InputError: ``path`` is not a recording (:func:`check_recording`).
         RuntimeError, TimeoutError: the server exited or did not answer in time.
     """
     arguments = []
     if path is not None:
-        if not Path(path).is_file():
-            raise InputError(f"{path}: no such recording")
+        check_recording(path)
         arguments.append(str(path))
     host = LOOPBACK if bind in ("0.0.0.0", "::") else bind
     grpc_port = grpc_port or free_port(host)
@@ -379,11 +401,10 @@ def view(path: str | os.PathLike, *, web: bool | None = None, wait: bool = True)
         With ``wait``, the viewer's exit code; otherwise the running :class:`Viewer`.
 
     Raises:
-        InputError: ``path`` is not a file.
+        InputError: ``path`` is not a recording (:func:`check_recording`).
         KeyboardInterrupt: with ``wait``, Ctrl-C (the viewer stopped first).
     """
-    if not Path(path).is_file():
-        raise InputError(f"{path}: no such recording")
+    check_recording(path)
     if web is None:
         web = not has_display()
     if web:
