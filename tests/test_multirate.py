@@ -77,3 +77,13 @@ def test_at_100_hz_the_unit_mass_transport_keeps_claims_a_and_b(tmp_path):
     bad.write_text("[policy]\nrate = 300.0\n")
     with pytest.raises(InputError, match=r"policy.rate: 300 Hz must divide the loop's 1000 Hz"):
         load_scenario(bad)
+    coarse = tmp_path / "coarse.toml"  # a coarser tick, the rate left at its default
+    coarse.write_text("[plant]\ndt = 0.002\n")
+    with pytest.raises(
+        InputError,
+        match=r"policy.rate: 1000 Hz \(the default\) must divide the loop's 500 Hz \(1 / "
+        r"plant.dt\); set policy.rate to 500 to query the policy every tick",
+    ):
+        load_scenario(coarse)
+    coarse.write_text("[plant]\ndt = 0.002\n[policy]\nrate = 500.0\n")
+    assert load_scenario(coarse).policy.rate == 500.0

@@ -680,9 +680,11 @@ def _check(scenario: Scenario, source: str) -> None:
         fail(f"policy.{exc}")
     every = 1.0 / (policy.rate * plant.dt) if policy.rate > 0 else 0
     if not (every >= 1.0 - 1e-9 and abs(every - round(every)) < 1e-6):
+        default = " (the default)" if policy.rate == PolicyConfig.rate else ""
         fail(
-            f"policy.rate: {policy.rate:g} Hz must divide the loop's "
-            f"{1.0 / plant.dt:g} Hz (1 / plant.dt)"
+            f"policy.rate: {policy.rate:g} Hz{default} must divide the loop's "
+            f"{1.0 / plant.dt:g} Hz (1 / plant.dt); set policy.rate to "
+            f"{1.0 / plant.dt:g} to query the policy every tick"
         )
     if every > _validate.SEED_MAX:  # a tick count, held in a NumPy int64
         fail(

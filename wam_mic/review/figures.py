@@ -28,6 +28,7 @@ Figures are built on :class:`matplotlib.figure.Figure` with the Agg canvas, neve
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -422,9 +423,12 @@ def write_figures(
         file_name, build = FIGURES[name]
         path = folder / file_name
         try:
-            figure = build(result)
-            with atomic_path(path) as tmp:
-                figure.savefig(tmp, dpi=DPI)
+            with warnings.catch_warnings():
+                if degraded:  # its overflowed numbers warn as they are laid out: said once
+                    warnings.simplefilter("ignore", RuntimeWarning)
+                figure = build(result)
+                with atomic_path(path) as tmp:
+                    figure.savefig(tmp, dpi=DPI)
         except (ValueError, ArithmeticError) as exc:  # LinAlgError is a ValueError
             if not degraded:
                 raise
