@@ -173,6 +173,29 @@ def test_a_rerun_leaves_no_review_file_of_the_previous_run(tmp_path):
     assert not (run_dir / "figures" / RUN_FIGURES["fig4"]).exists()
     assert (run_dir / "figures" / "mine.png").read_bytes() == b"a user's"  # not wam_mic's
     assert json.loads((run_dir / "summary.json").read_text())["error"] == "y"
+    (run_dir / "figures" / "mine.png").unlink()
+    (run_dir / "figures" / RUN_FIGURES["fig4"]).write_bytes(b"old")
+    record(variant, Outcome(variant.hash, "error", 0.0, None, "z"), run_dir)
+    assert not (run_dir / "figures").exists()  # emptied by wam_mic, so removed
+
+
+def test_recordings_asked_of_a_sweep_done_without_them_run_it_again(tmp_path, capsys):
+    path = write_sweep(tmp_path, SMALL)
+    out = tmp_path / "out"
+    argv = [str(path), "--out", str(out), "--workers", "2", "--no-figures"]
+    assert main(argv) == 0
+    before = measured(read_table(out / "results.parquet"))
+    capsys.readouterr()
+    assert main([*argv, "--dry-run", "--recordings"]) == 0
+    assert capsys.readouterr().out.count("would run again: it has no recording") == 4
+    assert main([*argv, "--recordings"]) == 0
+    printed = capsys.readouterr().out
+    assert printed.count("runs again: it has no recording, which --recordings asks for") == 4
+    assert "4 run, 0 done before" in printed
+    assert all((d / "recording.rrd").stat().st_size > 0 for d in (out / "runs").iterdir())
+    assert measured(read_table(out / "results.parquet")) == before  # the same numbers
+    assert main([*argv, "--recordings"]) == 0  # now done, with them
+    assert "0 run, 4 done before" in capsys.readouterr().out
 
 
 # --- the output folder ------------------------------------------------------------------

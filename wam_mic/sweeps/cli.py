@@ -120,7 +120,7 @@ def run_sweep_command(args: argparse.Namespace, stops: Stops | None = None) -> i
             raise InputError(f"--out: {out_dir} is not a folder")
         check_size(sweep, None if args.allow_large else MAX_VARIANTS)
         if args.dry_run:
-            _print_plan(sweep, out_dir)
+            _print_plan(sweep, out_dir, args.recordings)
             return EXIT_OK
         variants = tuple(iter_variants(sweep, out_dir / "runs"))
         report = execute(
@@ -171,7 +171,7 @@ def _finished_on_disk(out_dir: Path | None) -> str:
     )
 
 
-def _print_plan(sweep, out_dir: Path) -> None:
+def _print_plan(sweep, out_dir: Path, recordings: bool = False) -> None:
     """The dry run: the count first, from the axes alone; then each variant as it is
     resolved and validated; then how many are done in ``out_dir`` with their inputs now."""
     print(
@@ -183,7 +183,7 @@ def _print_plan(sweep, out_dir: Path) -> None:
     for variant in iter_variants(sweep, out_dir / "runs"):
         print(f"  {variant.index:>4}  {variant.hash}  {variant.describe(sweep.axes)}", flush=True)
         variants.append(variant)
-    planned = plan(variants, out_dir / "runs")
+    planned = plan(variants, out_dir / "runs", recordings=recordings)
     for variant, why in planned.rerun:
         print(f"  variant {variant.index} ({variant.hash}) would run again: {why}")
     print(

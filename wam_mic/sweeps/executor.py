@@ -490,9 +490,11 @@ class Plan:
     """Per hash of :attr:`todo` with a plug-in policy's file: its (entry, sha256)."""
 
 
-def plan(variants: Iterable[Variant], runs_dir: Path) -> Plan:
+def plan(variants: Iterable[Variant], runs_dir: Path, *, recordings: bool = False) -> Plan:
     """Compare the variants with what ``runs_dir`` holds (see the module's docstring);
-    reads every demonstration file once, writes nothing.
+    reads every demonstration file once, writes nothing. With ``recordings``, a variant
+    done before without its recording runs again (said in :attr:`Plan.rerun`): its review
+    files come from the run.
 
     Each demonstration file is also loaded once, as a run loads it, so that a file no run
     could read is refused here, before any run starts.
@@ -524,6 +526,13 @@ def plan(variants: Iterable[Variant], runs_dir: Path) -> Plan:
             todo.append(variant)
         elif summary.get("status", "ok") in RETRIED:
             retried.append(variant)
+            todo.append(variant)
+        elif (
+            recordings
+            and summary.get("status", "ok") in ("ok", "degraded")  # a run to record
+            and not (run_dir / "recording.rrd").is_file()
+        ):
+            rerun.append((variant, "it has no recording, which --recordings asks for"))
             todo.append(variant)
         else:
             done.append(variant)
@@ -614,7 +623,7 @@ def _execute(
     from wam_mic.sweeps.figures import write_figures
 
     runs_dir = out_dir / "runs"
-    planned = plan(variants, runs_dir)
+    planned = plan(variants, runs_dir, recordings=recordings)
     by_hash = {v.hash: v for v in planned.todo}
     tasks = [
         Task(
@@ -833,6 +842,8 @@ def _remove_previous(run_dir: Path, outcome: Outcome) -> None:
             for name in RUN_FIGURES.values():  # a file of another name is not wam_mic's
                 if f"figures/{name}" not in new:
                     (figures / name).unlink(missing_ok=True)
+            with contextlib.suppress(OSError):
+                figures.rmdir()  # only if that left it empty
     except OSError as exc:
         raise storage_error(exc, run_dir, "clearing the previous run in") from None
 
