@@ -63,6 +63,26 @@ class WrongShape(Spring):
         return ImpedanceCommand(self.x0, np.zeros(3), np.eye(2), np.eye(3))
 
 
+class Pushy(Spring):
+    """A negative stiffness: a command that pushes away from x_des."""
+
+    def _K(self):
+        return -super()._K()
+
+
+class Twisted(Spring):
+    """A stiffness with a curl: not symmetric, so not a spring."""
+
+    def _K(self):
+        return super()._K() + np.array([[0.0, 5.0, 0.0], [-5.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+
+
+class Complex(Spring):
+    def __call__(self, hand):
+        command = super().__call__(hand)
+        return ImpedanceCommand(command.x_des + 1j, command.xd_des, command.K_P, command.K_V)
+
+
 class NoFit:
     def __call__(self, hand):
         raise AssertionError("never called")
@@ -206,6 +226,10 @@ def test_params_the_constructor_refuses_exit_2_naming_the_entry(tmp_path, capsys
         ({"nan_after": 300}, "plugin.py:Spring", "K_P is not finite"),
         ({"nan_after": 300, "batch": True}, "plugin.py:Spring", "K_P is not finite"),
         ({}, "plugin.py:WrongShape", "K_P has shape (2, 2), expected (3, 3)"),
+        ({}, "plugin.py:Pushy", "K_P is not positive semidefinite (an eigenvalue of -40"),
+        ({"batch": True}, "plugin.py:Pushy", "row 0: K_P is not positive semidefinite"),
+        ({}, "plugin.py:Twisted", "K_P is not symmetric (|K_P - K_P^T| = 10)"),
+        ({}, "plugin.py:Complex", "x_des is complex, not real"),
     ],
 )
 def test_invalid_commands_fall_back_and_degrade_the_run(tmp_path, capsys, params, entry, first):
@@ -248,6 +272,24 @@ def test_the_check_replaces_each_invalid_row_by_zero_gains_holding_the_last_vali
     np.testing.assert_array_equal(command.xd_des[2], np.zeros(3))
     np.testing.assert_array_equal(command.K_P[3], 4 * np.eye(3))
     assert np.all(np.isnan(command.variance)) and command.energy.shape == (rows, 3)
+
+
+def test_the_gain_check_passes_rounding_and_refuses_what_injects_energy():
+    from wam_mic.policy.plugin import GAIN_RTOL, gain_problems
+
+    rng = np.random.default_rng(0)
+    A = rng.normal(size=(3, 3))
+    spd = 100.0 * (A @ A.T + np.eye(3))
+    rounded = spd + 1e-3 * GAIN_RTOL * np.abs(spd).max() * rng.normal(size=(3, 3))
+    singular = np.diag([50.0, 0.0, 0.0])  # no stiffness along two axes: minimal intervention
+    negative = np.diag([50.0, -1e-3, 0.0])
+    curl = spd + np.array([[0.0, 1e-3, 0.0], [-1e-3, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    problems = gain_problems(
+        np.stack([spd, rounded, singular, np.zeros((3, 3)), negative, curl]), "K"
+    )
+    assert problems[:4] == [None] * 4
+    assert problems[4] is not None and "not positive semidefinite" in problems[4]
+    assert problems[5] is not None and "not symmetric" in problems[5]
 
 
 def test_a_command_without_variance_or_energy_has_nan_of_their_shapes():

@@ -45,6 +45,35 @@ CHECKED = ("x_des", "xd_des", "K_P", "K_V")
 """The fields that must be finite; ``variance`` and ``energy`` may be NaN (a policy that has
 none)."""
 
+GAINS = ("K_P", "K_V")
+"""The gains that must be symmetric positive semidefinite: an impedance, which stores or
+dissipates energy; a negative stiffness or damping pushes away and injects it."""
+
+GAIN_RTOL = 1e-9
+"""Relative tolerance of that check, on the gain's largest entry: rounding in a plug-in's
+own symmetric arithmetic passes, a meaningful asymmetry or negative eigenvalue does not."""
+
+
+def gain_problems(K: np.ndarray, name: str) -> list[str | None]:
+    """Per row of ``K`` (M, 3, 3), finite, what makes it no impedance gain (``None`` when
+    it is one): not symmetric, or a negative eigenvalue, beyond :data:`GAIN_RTOL` of its
+    largest entry. O(M) 3x3 eigenvalue problems."""
+    scale = np.maximum(np.max(np.abs(K), axis=(1, 2)), np.finfo(float).tiny)
+    asymmetry = np.max(np.abs(K - np.swapaxes(K, 1, 2)), axis=(1, 2))
+    lowest = np.linalg.eigvalsh(0.5 * (K + np.swapaxes(K, 1, 2)))[:, 0]
+    problems: list[str | None] = []
+    for a, low, big in zip(asymmetry, lowest, scale, strict=True):
+        if a > GAIN_RTOL * big:
+            problems.append(f"{name} is not symmetric (|{name} - {name}^T| = {a:.3g})")
+        elif low < -GAIN_RTOL * big:
+            problems.append(
+                f"{name} is not positive semidefinite (an eigenvalue of {low:.3g}: it "
+                "pushes away, injecting energy)"
+            )
+        else:
+            problems.append(None)
+    return problems
+
 
 def _one_line(exc: BaseException) -> str:
     return " ".join(f"{type(exc).__name__}: {exc}".split())
@@ -212,9 +241,10 @@ def build_plugin(
 class CheckedPolicy:
     """A plug-in policy behind a check of every command it returns.
 
-    A command is invalid if it is not an :class:`ImpedanceCommand`, if a field has the
-    wrong shape (:data:`SHAPES`; a batch's rows as many as its inputs), if one of
-    :data:`CHECKED` is not finite, or if the call raised. An invalid command is replaced by
+    A command is invalid if it is not an :class:`ImpedanceCommand`, if a field is complex
+    or has the wrong shape (:data:`SHAPES`; a batch's rows as many as its inputs), if one
+    of :data:`CHECKED` is not finite, if ``K_P`` or ``K_V`` is not symmetric positive
+    semidefinite (:func:`gain_problems`), or if the call raised. An invalid command is replaced by
     the fallback: zero stiffness and damping (no impedance force, what the WAM's controller
     commands in the task space when it falls back to gravity compensation), ``x_des`` held
     at the last valid command's (``hold`` before any), ``xd_des = 0``. :attr:`faults` counts
@@ -279,16 +309,11 @@ class CheckedPolicy:
         if command is None:  # nothing usable: every row falls back
             self._fault(f"batch: {problem}", n)
             return ImpedanceCommand.concatenate([self._fallback(self._held)] * n)
-        bad = ~np.all(
-            np.concatenate(
-                [np.isfinite(getattr(command, f)).reshape(n, -1) for f in CHECKED], axis=1
-            ),
-            axis=1,
-        )
+        problems = _row_problems(command, n)
+        bad = np.array([problem is not None for problem in problems])
         if bad.any():
             first = int(np.flatnonzero(bad)[0])
-            name = next(f for f in CHECKED if not np.all(np.isfinite(getattr(command, f)[first])))
-            self._fault(f"batch: row {first}: {name} is not finite", int(bad.sum()))
+            self._fault(f"batch: row {first}: {problems[first]}", int(bad.sum()))
             fields = {f: np.array(getattr(command, f)) for f in FIELD_NAMES}
             held = self._held
             for row in range(n):
@@ -310,8 +335,11 @@ def _checked(command: Any, lead: tuple[int, ...], rows: bool = False):
         return None, f"returned {type(command).__name__}, not an ImpedanceCommand"
     fields = {}
     for name in FIELD_NAMES:
+        raw = getattr(command, name)
+        if np.iscomplexobj(raw):  # float() would drop the imaginary part with a warning
+            return None, f"{name} is complex, not real"
         try:
-            value = np.asarray(getattr(command, name), dtype=float)
+            value = np.asarray(raw, dtype=float)
         except (TypeError, ValueError) as exc:
             return None, f"{name} is not numeric ({_one_line(exc)})"
         if value.shape != (*lead, *SHAPES[name]):
@@ -321,4 +349,25 @@ def _checked(command: Any, lead: tuple[int, ...], rows: bool = False):
         for name in CHECKED:
             if not np.all(np.isfinite(fields[name])):
                 return None, f"{name} is not finite"
+        for name in GAINS:
+            problem = gain_problems(fields[name][None], name)[0]
+            if problem is not None:
+                return None, problem
     return ImpedanceCommand(**fields), None
+
+
+def _row_problems(command: ImpedanceCommand, n: int) -> list[str | None]:
+    """Per row of a batch of ``n`` commands, the first reason it is invalid (``None`` if
+    it is valid): a field of :data:`CHECKED` not finite, or a gain of :data:`GAINS` that is
+    no impedance (:func:`gain_problems`, asked of the finite rows)."""
+    problems: list[str | None] = [None] * n
+    for name in CHECKED:
+        finite = np.all(np.isfinite(getattr(command, name)).reshape(n, -1), axis=1)
+        for bad in np.flatnonzero(~finite).tolist():
+            problems[bad] = problems[bad] or f"{name} is not finite"
+    good = [row for row in range(n) if problems[row] is None]
+    for name in GAINS:
+        gains = np.asarray(getattr(command, name))[good]
+        for row, problem in zip(good, gain_problems(gains, name), strict=True):
+            problems[row] = problems[row] or problem
+    return problems
