@@ -9,6 +9,7 @@ on a unit mass's tick, the tick grid of a run.
 import importlib
 import json
 import math
+import warnings
 import zipfile
 from pathlib import Path
 
@@ -493,9 +494,10 @@ def test_a_run_that_overflows_is_degraded_not_ok(tmp_path, capsys):
     scenario = tmp_path / "s.toml"
     scenario.write_text(tomli_w.dumps(table))
     out = tmp_path / "out"
-    with np.errstate(over="ignore", invalid="ignore"):
+    with warnings.catch_warnings(record=True) as shown:
         code = main(["run", str(scenario), "--out", str(out), "--no-recording"])
     assert code == 3
+    assert not [w for w in shown if issubclass(w.category, RuntimeWarning)]  # held back
 
     def not_json(constant):
         raise ValueError(f"{constant} is not JSON")
@@ -507,6 +509,9 @@ def test_a_run_that_overflows_is_degraded_not_ok(tmp_path, capsys):
     assert summary["tracking"]["rms_position_m"]["x1"] is None
     err = capsys.readouterr().err
     assert "run degraded" in err
+    # NumPy's overflow warnings summed up in one line, not a screen of them
+    assert "numerical warning(s) during the run, the first: overflow encountered" in err
+    assert "RuntimeWarning" not in err
     # Each figure is drawn, or said not to be (Matplotlib cannot lay out 1e300 m); no traceback.
     assert "Traceback" not in err
     drawn = {p.name for p in (out / "figures").glob("*.png")}

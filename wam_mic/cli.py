@@ -9,6 +9,8 @@ import os
 import shlex
 import signal
 import sys
+import warnings
+from collections.abc import Iterator
 from pathlib import Path
 
 from tqdm import tqdm
@@ -166,6 +168,32 @@ def _say(message: str) -> None:
     print(f"wam-mic: {message}", file=sys.stderr)
 
 
+@contextlib.contextmanager
+def _held_numerical_warnings() -> Iterator[list[warnings.WarningMessage]]:
+    """Hold back the RuntimeWarnings (NumPy's overflow, invalid value) a run raises, into
+    the list yielded; any other warning is shown as it would have been. A run whose
+    numbers overflowed is degraded and says why (:func:`wam_mic.experiments.metrics.status`),
+    so its warnings are summed up in one line after it (:func:`_say_numerical`), not a
+    screen of them; a run that fails drops them with its one-line error."""
+    with warnings.catch_warnings(record=True) as caught:
+        yield caught
+    for warning in caught:
+        if not issubclass(warning.category, RuntimeWarning):
+            warnings.showwarning(
+                warning.message, warning.category, warning.filename, warning.lineno
+            )
+
+
+def _say_numerical(caught: list[warnings.WarningMessage]) -> None:
+    held = [w for w in caught if issubclass(w.category, RuntimeWarning)]
+    if held:
+        first = held[0]
+        where = f"{Path(first.filename).name}:{first.lineno}"
+        _say(
+            f"{len(held)} numerical warning(s) during the run, the first: {first.message} ({where})"
+        )
+
+
 def _run(args) -> int:
     from wam_mic.experiments.scenario import load_scenario
 
@@ -202,7 +230,7 @@ def _run(args) -> int:
         from wam_mic.sim.scene import asset_cache_off
 
         one_scene = asset_cache_off()
-    with one_scene, OutputFolder(out_dir, say=_say) as folder:
+    with _held_numerical_warnings() as caught, one_scene, OutputFolder(out_dir, say=_say) as folder:
         viewer = live = None
         if args.spawn:
             from wam_mic.review import spawn_viewer
@@ -251,6 +279,7 @@ def _run(args) -> int:
             stream(result, rate=args.rate, viewer=viewer, video=video)
         folder.commit()
     _report(result, out_dir, figures, video is not None, not args.no_recording)
+    _say_numerical(caught)
     status = result.summary.get("status", "ok")
     if status != "ok":
         reasons = "; ".join(result.summary.get("status_reasons", []))
