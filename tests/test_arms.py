@@ -398,7 +398,13 @@ def test_robot_export_refuses_bad_input(tmp_path, capsys):
     assert str(folder) in err and len(err.strip().splitlines()) == 1
     assert main(["robot", "export", "panda", str(tmp_path / "a.urdf")]) == 2
     assert "a.urdf" in capsys.readouterr().err
-    assert list(tmp_path.iterdir()) == [folder] and list(folder.iterdir()) == []
+    under_a_file = tmp_path / "notes"
+    under_a_file.write_text("mine")
+    assert main(["robot", "export", "panda", str(under_a_file / "a.xml")]) == 2  # was exit 1
+    err = capsys.readouterr().err
+    assert f"{under_a_file} is a file, not a folder" in err and len(err.strip().splitlines()) == 1
+    assert under_a_file.read_text() == "mine"
+    assert sorted(tmp_path.iterdir()) == [folder, under_a_file] and list(folder.iterdir()) == []
 
 
 @pytest.mark.parametrize("name", [n for n in ARMS if ROBOTS[n].is_urdf])
