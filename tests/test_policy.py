@@ -1,5 +1,7 @@
 """UncertaintyAwarePolicy against an independent chain: sklearn GP, Eq. (9)-(11), scipy CARE."""
 
+import warnings
+
 import numpy as np
 import pytest
 import scipy.linalg
@@ -151,6 +153,11 @@ def test_bad_input(demo):
         UncertaintyAwarePolicy().fit(hand, x, xd[:, :2])
     with pytest.raises(InputError, match="inputs: contains"):
         UncertaintyAwarePolicy().fit(np.where(hand > 0.9, np.nan, hand), x, xd)
+    for n in (0, 1):  # no centroid of nothing: the same line as one sample's
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # not a NumPy "mean of empty slice" first
+            with pytest.raises(InputError, match=f"inputs: need at least 2 samples, got {n}$"):
+                UncertaintyAwarePolicy().fit(hand[:n], x[:n], xd[:n])
     with pytest.raises(InputError, match="lambda_R"):
         UncertaintyAwarePolicy(lambda_R=-1.0)
     with pytest.raises(InputError, match="mean"):

@@ -73,6 +73,8 @@ class UncertaintyAwarePolicy:
                 raise InputError(
                     f"{name}: length {array.shape[0]} differs from inputs' {inputs.shape[0]}"
                 )
+        if inputs.shape[0] < 2:  # before the centroid, a mean of nothing
+            raise InputError(f"inputs: need at least 2 samples, got {inputs.shape[0]}")
         p = self.parameters
         if p.mean == "centroid":
             mean: np.ndarray | Literal["zero", "constant"] = np.concatenate(
