@@ -547,6 +547,12 @@ def test_status_names_a_non_finite_state_and_a_non_finite_number():
     summary = {"tracking": {"rms": [0.1, math.inf]}, "gains": {"k": math.nan}}
     assert non_finite_entries(summary) == ["tracking.rms[1]", "gains.k"]
     assert status(summary)[0] == "degraded"
+    # A push saturates for its pulse; a law chattering between the limits, nearly always.
+    assert status({"limits": {"saturated_fraction": 0.2}}) == ("ok", [])
+    state, reasons = status({"limits": {"saturated_fraction": 0.999}})
+    assert state == "degraded" and reasons == [
+        "torques saturated on 99.9% of the ticks: the arm did not do what the impedance commanded"
+    ]
 
 
 @pytest.mark.parametrize(

@@ -70,7 +70,15 @@ def test_the_human_table_takes_a_stiffness_or_rigid(tmp_path):
         ("[human]\nstiffness = -300.0", "human.stiffness: must be a finite number > 0"),
         ("[human]\ndamping = -1.0", "human.damping: must be a finite number >= 0"),
         ("[human]\nmass = 0.0", "human.mass: must be a finite number > 0"),
-        ("[human]\nmass = 1e-5", "human.mass: sqrt.stiffness / mass. = .* too fast"),
+        (
+            "[human]\nmass = 1e-5",
+            r"human.stiffness, human.mass: sqrt\(stiffness / mass\) = sqrt\(.* / 1e-05\) = "
+            r".* too fast",
+        ),
+        (
+            "[human]\nstiffness = 1e9",
+            r"human.stiffness, human.mass: sqrt\(stiffness / mass\) = sqrt\(1e\+09 / 1.5\)",
+        ),
         ("[human]\narm = 1", "human: unknown key 'arm'; valid keys are stiffness, damping"),
         ("[hand]\nkind = 'hold'\nramp = 2.0", r"hand.ramp: must be in \[0, hold_duration\)"),
     ],

@@ -380,6 +380,11 @@ def non_finite_ticks(log: TickLog) -> int:
 JOINT_OVERRUN = 0.02
 """[rad]: a joint past its range by more than this has gone through a hard stop."""
 
+SATURATED_MOST = 0.5
+"""Share of a run's ticks with a clipped torque demand beyond which it is degraded: the arm
+then did not do what the impedance commanded (a push saturates for its pulse, a fraction
+of the run; a law that chatters between the limits, nearly every tick)."""
+
 
 def non_finite_entries(value, path: str = "") -> list[str]:
     """The dotted paths of the non-finite numbers in a summary (a dict of dicts, lists and
@@ -401,7 +406,8 @@ def non_finite_entries(value, path: str = "") -> list[str]:
 def status(summary: dict) -> tuple[str, list[str]]:
     """``"ok"`` or ``"degraded"``, and why: what happened that the scenario did not ask for.
 
-    Degraded: a joint past its range by more than :data:`JOINT_OVERRUN`, a MuJoCo warning (a
+    Degraded: a joint past its range by more than :data:`JOINT_OVERRUN`, torques saturated
+    on more than :data:`SATURATED_MOST` of the ticks, a MuJoCo warning (a
     reset or an unstable simulation), ticks in which the controller fell back to gravity
     compensation, a non-finite state (the simulation diverged) or a summary number that is
     not finite (a quantity overflowed), tracker samples lost outside every configured
@@ -425,6 +431,12 @@ def status(summary: dict) -> tuple[str, list[str]]:
     unasked = (summary.get("tracker") or {}).get("unconfigured_lost_ticks", 0)
     if unasked:
         reasons.append(f"tracker lost for {unasked} ticks outside the configured dropouts")
+    saturated = (summary.get("limits") or {}).get("saturated_fraction")
+    if saturated is not None and saturated > SATURATED_MOST:
+        reasons.append(
+            f"torques saturated on {saturated:.1%} of the ticks: the arm did not do what the "
+            "impedance commanded"
+        )
     fallback = summary.get("controller_fallback_ticks", 0)
     if fallback:
         reasons.append(f"controller fell back to gravity compensation for {fallback} ticks")

@@ -74,11 +74,13 @@ class HandImpedance:
         )
 
     def check_step(self, timestep: float) -> None:
-        """Raise :class:`InputError` (naming ``human.mass``) if the spring rings too fast for
-        ``timestep`` [s]: ``natural_frequency * timestep > MAX_HAND_OMEGA_DT``."""
+        """Raise :class:`InputError` (naming ``human.stiffness`` and ``human.mass``, either of
+        which may be the one set) if the spring rings too fast for ``timestep`` [s]:
+        ``natural_frequency * timestep > MAX_HAND_OMEGA_DT``."""
         if self.natural_frequency * timestep > MAX_HAND_OMEGA_DT:
             raise InputError(
-                f"human.mass: sqrt(stiffness / mass) = {self.natural_frequency:.4g} rad/s is "
-                f"too fast for the {timestep:g} s step (the spring is integrated explicitly: "
-                f"keep it below {MAX_HAND_OMEGA_DT / timestep:.4g} rad/s)"
+                f"human.stiffness, human.mass: sqrt(stiffness / mass) = sqrt({self.stiffness:.4g}"
+                f" / {self.mass:.4g}) = {self.natural_frequency:.4g} rad/s is too fast for the "
+                f"{timestep:g} s step (the spring is integrated explicitly: keep it below "
+                f"{MAX_HAND_OMEGA_DT / timestep:.4g} rad/s: a softer hand or a heavier one)"
             )
