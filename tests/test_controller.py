@@ -107,6 +107,30 @@ def test_impedance_mode_applies_u_as_a_force(wam):
     np.testing.assert_allclose(out.tau, state.J.T @ out.wrench + state.g, atol=1e-9)
 
 
+def test_the_impedance_orientation_gains_scale_by_the_lightest_rotational_inertia(wam, mj):
+    """Oracle: MuJoCo's mass matrix and rotational Jacobian of the flange's site give the
+    rotational mobility J_rot M^-1 J_rot^T; its largest eigenvalue is 1 / the inertia."""
+    from wam_mic.control import impedance_config, lightest_rotational_inertia
+
+    model, data = mj
+    rng = np.random.default_rng(4)
+    for q in (wam.q_home, wam.q_home + rng.normal(0.0, 0.2, 7)):
+        data.qpos[:] = q
+        mujoco.mj_forward(model, data)
+        M = np.zeros((model.nv, model.nv))
+        mujoco.mj_fullM(model, data, M)
+        jacr = np.zeros((3, model.nv))
+        mujoco.mj_jacSite(model, data, None, jacr, model.site("ee_site").id)
+        oracle = 1.0 / np.linalg.eigvalsh(jacr @ np.linalg.solve(M, jacr.T))[-1]
+        state = wam.state(q, np.zeros(7))
+        inertia = lightest_rotational_inertia(state.J, state.M)
+        assert inertia == pytest.approx(oracle, rel=1e-9)
+    config = impedance_config(ControllerConfig(), state.J, state.M)
+    assert config.mode is ControlMode.IMPEDANCE
+    assert (config.K_rot, config.D_rot) == pytest.approx((400.0 * inertia, 40.0 * inertia))
+    assert config.D_rot * 1e-3 / inertia < 2.0  # the tick's bound about the lightest axis
+
+
 def test_posture_torque_stays_in_the_null_space(wam, mj):
     rng = np.random.default_rng(2)
     q, qd = wam.q_home + rng.normal(0, 0.15, 7), rng.normal(0, 0.2, 7)

@@ -443,3 +443,24 @@ def test_the_xarm7_transports_the_bag_with_claims_a_and_b(scenario_run):
     result = scenario_run("xarm7_transport")
     assert result.scenario.plant.robot == "xarm7" and result.summary["status"] == "ok"
     _assert_transport_claims(result)
+
+
+@pytest.mark.parametrize("name", ["transport", "panda_transport"])
+def test_impedance_compensation_is_stable_on_the_arm(name):
+    """``compensation = "impedance"`` applies ``u`` as a plain force; its orientation gains
+    must respect the wrist's small inertia. With the unit-mass numbers as plain N m/rad the
+    torques flipped between their limits on every tick from the 3rd ms (999 of 1000 ticks
+    saturated on the WAM) while the status said ok."""
+    import dataclasses
+
+    from wam_mic.experiments import load_scenario, run
+
+    scenario = load_scenario(name)
+    plant = dataclasses.replace(scenario.plant, compensation="impedance")
+    result = run(dataclasses.replace(scenario, plant=plant, duration=1.0), unperturbed=False)
+    assert result.summary["status"] == "ok", result.summary["status_reasons"]
+    assert result.summary["limits"]["saturated_fraction"] == 0.0
+    tau = result.log.tau
+    flips = np.mean(np.diff(np.sign(tau), axis=0) != 0.0, axis=0)  # per joint, per tick
+    assert np.all(flips < 0.05), flips  # a chattering joint flips on every tick
+    assert result.summary["tracking"]["rms_position_m"]["norm"] < 0.02

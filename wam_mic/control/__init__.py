@@ -5,6 +5,8 @@ from wam_mic.control.impedance import (
     ControlMode,
     ControlOutput,
     ImpedanceController,
+    impedance_config,
+    lightest_rotational_inertia,
 )
 from wam_mic.control.reference import ArmState, LawParameters, reference_law
 from wam_mic.rotation import rotation_error
@@ -16,6 +18,8 @@ __all__ = [
     "ControllerConfig",
     "ImpedanceController",
     "LawParameters",
+    "impedance_config",
+    "lightest_rotational_inertia",
     "reference_law",
     "rotation_error",
 ]

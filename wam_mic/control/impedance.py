@@ -15,7 +15,9 @@ saturate at the actuator limits. Two dynamics-compensation modes (:class:`Contro
   ``Lambda`` is the 6x6 operational-space inertia, ``D`` and ``F_c`` the joints' viscous and
   dry friction (``F_c`` smoothed over ``v_f``, so that it vanishes at rest).
 - ``IMPEDANCE``: ``tau = J^T [u; m] + g(q)``: ``u`` is applied as a force [N] on the real
-  arm, whose apparent mass is ``Lambda``; gravity alone is compensated.
+  arm, whose apparent mass is ``Lambda``; gravity alone is compensated. The orientation
+  gains are then physical; :func:`impedance_config` derives them from per-unit-inertia ones
+  and the arm's wrist, as a scenario's ``compensation = "impedance"`` does.
 
 Both add ``N^T tau_0`` with ``N^T = I - J^T Jbar^T``, ``Jbar = M^-1 J^T Lambda``, and
 ``tau_0`` a posture PD towards ``q_posture`` plus a push away from joint limits. ``Lambda =
@@ -36,6 +38,7 @@ within the limits.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 from collections.abc import Callable
@@ -88,6 +91,33 @@ class ControllerConfig:
     """``v_f`` of the dry-friction compensation ``F_c tanh(qd / v_f)``, [rad/s], > 0: it gives
     76 % of ``F_c`` at 0.01 rad/s and fades to zero at rest, where a sign function would
     chatter."""
+
+
+def lightest_rotational_inertia(J: ArrayLike, M: ArrayLike) -> float:
+    """The flange's smallest apparent rotational inertia [kg m^2] at an arm state: ``1 /
+    lambda_max(J_rot M^-1 J_rot^T)``, the inertia a moment meets about the axis the arm
+    turns most easily, its translation free. ``J`` (6, n) the flange Jacobian (linear, then
+    angular), ``M`` (n, n) the mass matrix (symmetric positive definite)."""
+    J_rot = np.asarray(J, dtype=float)[3:]
+    mobility = J_rot @ np.linalg.solve(np.asarray(M, dtype=float), J_rot.T)
+    return float(1.0 / np.linalg.eigvalsh(0.5 * (mobility + mobility.T))[-1])
+
+
+def impedance_config(config: ControllerConfig, J: ArrayLike, M: ArrayLike) -> ControllerConfig:
+    """``config`` in ``IMPEDANCE`` mode, its orientation gains ``K_rot`` [1/s^2] and ``D_rot``
+    [1/s], given per unit rotational inertia as ``UNIT_MASS`` reads them, made physical
+    ([N m/rad], [N m s/rad]) for the arm at the state ``(J, M)``: times
+    :func:`lightest_rotational_inertia`. About that axis the flange's orientation then rings
+    as it would per unit inertia, within the tick's bound ``D_rot dt / I < 2``; the same
+    numbers as plain N m/rad would pass it on a wrist of a few grams m^2 and make the
+    torques flip between their limits every tick. Heavier axes are held more softly."""
+    inertia = lightest_rotational_inertia(J, M)
+    return dataclasses.replace(
+        config,
+        mode=ControlMode.IMPEDANCE,
+        K_rot=config.K_rot * inertia,
+        D_rot=config.D_rot * inertia,
+    )
 
 
 class ImpedanceController:

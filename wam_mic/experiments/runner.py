@@ -325,7 +325,8 @@ def run(
     if scenario.plant.kind == "arm":
         # Imported here, before the clock starts: the unit-mass runs need neither MuJoCo nor
         # Pinocchio, and a first run's imports are not its simulation's wall time.
-        from wam_mic.control.impedance import ControllerConfig, ControlMode
+        from wam_mic.control.impedance import ControllerConfig, ControlMode, impedance_config
+        from wam_mic.robot import ArmModel
         from wam_mic.sim.loop import ArmRunConfig, simulate_arm
         from wam_mic.sim.scene import build_scene
 
@@ -333,6 +334,12 @@ def run(
         # worker, wam_mic._reuse): nothing writes its model; each simulation makes its data.
         config = scene_config(scenario)
         scene = _reuse.reuse("scene", config, lambda: build_scene(config), keep=2)
+        robot = ArmModel(scene.robot)
+        controller = ControllerConfig()
+        if ControlMode(scenario.plant.compensation) is ControlMode.IMPEDANCE:
+            # The orientation gains per unit inertia made physical for this arm at home.
+            state = robot.state(robot.q_home, np.zeros(robot.n_joints))
+            controller = impedance_config(controller, state.J, state.M)
 
     def simulate(pulses, progress=None, monitor=None, counterfactuals=False):
         every = round(1.0 / (scenario.policy.rate * dt))
@@ -351,9 +358,15 @@ def run(
         )
         if scene is None:
             return simulate_pointmass(sampled, hand, dt=dt, **common), guarded, shaper
-        mode = ControlMode(scenario.plant.compensation)
-        config = ArmRunConfig(controller=ControllerConfig(mode=mode))
-        log = simulate_arm(sampled, hand, scene=scene, config=config, monitor=monitor, **common)
+        log = simulate_arm(
+            sampled,
+            hand,
+            scene=scene,
+            robot=robot,
+            config=ArmRunConfig(controller=controller),
+            monitor=monitor,
+            **common,
+        )
         return log, guarded, shaper
 
     started = _time.perf_counter()
