@@ -1,8 +1,11 @@
 """The hand tracker's faults, and the guard that makes a lost tracker compliant."""
 
+import re
+
 import numpy as np
 import pytest
 
+from wam_mic.errors import InputError
 from wam_mic.policy import ImpedanceCommand
 from wam_mic.policy.tracking_loss import TrackingLossGuard
 from wam_mic.sensing import Outlier, Tracker, Window
@@ -123,3 +126,24 @@ def test_lost_from_the_start_holds_the_far_field_command():
     command = TrackingLossGuard(_Policy(), far, loss_ramp=0.0, dt=DT)(np.full(3, np.nan))
     np.testing.assert_array_equal(command.x_des, far.x_des)
     np.testing.assert_array_equal(command.K_P, far.K_P)
+
+
+@pytest.mark.parametrize(
+    ("faults", "says"),
+    [
+        (
+            {"dropouts": (Window(1.0, 0.5), Window(1.2, 0.5))},
+            "dropouts[1]: starts at 1.2 s, inside dropouts[0] [1, 1.5) s",
+        ),
+        (
+            {"freezes": (Window(1.0, 0.5),), "dropouts": (Window(1.2, 0.5),)},
+            "dropouts[0]: starts at 1.2 s, inside freezes[0] [1, 1.5) s",
+        ),
+    ],
+)
+def test_overlapping_faults_are_refused(faults, says):
+    """Each fault's own account (its lost ticks, its hold) counts the ticks it covers: two
+    at once would be counted twice (700 lost ticks in all, 500 + 500 by window)."""
+    with pytest.raises(InputError, match=re.escape(says) + "; faults may not overlap"):
+        Tracker(**faults)
+    Tracker(dropouts=(Window(1.0, 0.5), Window(1.5, 0.5)))  # one after the other: fine

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -67,6 +68,18 @@ class Tracker:
             raise InputError(f"noise_std: must be >= 0 m, got {self.noise_std}")
         if not self.latency >= 0:
             raise InputError(f"latency: must be >= 0 s, got {self.latency}")
+        # One fault at a time: each window's own account (its lost ticks, its hold, its
+        # compliant time) is then that of the ticks it alone covers.
+        faults = sorted(
+            [(w.start, w.start + w.duration, f"dropouts[{i}]") for i, w in enumerate(self.dropouts)]
+            + [(w.start, w.start + w.duration, f"freezes[{i}]") for i, w in enumerate(self.freezes)]
+        )
+        for (start, end, name), (later, _, other) in itertools.pairwise(faults):
+            if later < end:
+                raise InputError(
+                    f"{other}: starts at {later:g} s, inside {name} [{start:g}, {end:g}) s; "
+                    "faults may not overlap (make them one window, or one after the other)"
+                )
 
     @property
     def stochastic(self) -> bool:
