@@ -81,3 +81,13 @@ def test_the_effort_scenarios_hold_the_bag_and_lead_the_hand():
             assert scenario.plant.human_holds_bag and scenario.policy.kind == policy
     held = effort.holding("uncertainty", "gmm")
     assert held.hand.ramp == effort.RAMP and load_scenario("uncertainty").hand.ramp == 0.0
+
+
+def test_the_table_command_answers_help_and_refuses_what_it_does_not_take(capsys):
+    """``--help`` prints usage and runs nothing (it once ran the six simulations)."""
+    with pytest.raises(SystemExit) as helped:
+        effort.main(["--help"])
+    assert helped.value.code == 0 and "6 WAM runs" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as refused:
+        effort.main(["--bogus"])
+    assert refused.value.code == 2 and "unrecognized arguments: --bogus" in capsys.readouterr().err

@@ -104,8 +104,16 @@ def table(rows: Sequence[dict]) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Print the table (all three scenarios, both policies: 6 WAM runs)."""
-    del argv
+    """Print the table (all three scenarios, both policies: 6 WAM runs); ``--help`` says
+    so, and an argument it does not take is exit 2 (argparse), before any run."""
+    import argparse
+
+    parser = argparse.ArgumentParser(
+        prog="python -m wam_mic.experiments.effort",
+        description="How hard the human works with the GP policy and the GMM/GMR baseline: "
+        f"a Markdown table of {len(SCENARIOS) * 2} WAM runs ({', '.join(SCENARIOS)}).",
+    )
+    parser.parse_args(argv)
     print(table(measure()))
     return 0
 
