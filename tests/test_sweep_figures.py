@@ -111,6 +111,23 @@ def _markers(figure, marker):
     return [line for ax in figure.axes for line in ax.lines if line.get_marker() == marker]
 
 
+@pytest.mark.parametrize("kind", ["gmm", "variance_threshold"])
+def test_the_legend_stays_inside_the_figure(tmp_path, kind):
+    """Six entries of ``-x1, variance_threshold``: two columns ran off both edges of the
+    3.5 in figure (the first column's markers and the last characters cut); such labels
+    take one column."""
+    sweep = _sweep(tmp_path, PUSH)
+    rows = [{**r, "policy.kind": kind if r["policy.kind"] == "gmm" else "gp"} for r in _push_rows()]
+    numeric, categorical = plot_axes(sweep, rows)
+    figure = line_figure(rows, ["perturbations.0.recovery_s"], numeric[0], categorical)
+    figure.canvas.draw()
+    (legend,) = figure.legends
+    box, page = legend.get_window_extent(), figure.bbox
+    assert page.x0 <= box.x0 and box.x1 <= page.x1 and page.y0 <= box.y0, (box, page)
+    columns = {round(t.get_window_extent().x0) for t in legend.get_texts()}
+    assert len(columns) == (2 if kind == "gmm" else 1)  # short labels keep two columns
+
+
 def test_a_line_figure_has_a_title_units_and_a_legend_and_shows_every_variant(tmp_path):
     sweep = _sweep(tmp_path, PUSH)
     rows = _push_rows()

@@ -226,9 +226,19 @@ def line_figure(
         return _line_figure(rows, metric_columns, x, categorical)
 
 
+LEGEND_COLUMN_CHARS = 20
+"""Longest legend label [characters] that two columns fit in :data:`WIDTH_IN` at
+:data:`FONT_PT`; a longer one puts the legend in one column, which the figure grows for."""
+
+
+def _legend_columns(labels: list[str]) -> int:
+    return 2 if max(map(len, labels), default=0) <= LEGEND_COLUMN_CHARS else 1
+
+
 def _line_figure(rows, metric_columns, x, categorical) -> Figure:
     combinations = _combinations(rows, categorical)
-    legend_rows = -(-(len(combinations) + 2) // 2)
+    columns = _legend_columns([_label(c) for c in combinations])
+    legend_rows = -(-(len(combinations) + 2) // columns)
     figure = _figure(1.45 * len(metric_columns) + 0.25 * legend_rows + 0.5)
     panels = figure.subplots(len(metric_columns), 1, squeeze=False, sharex=True)[:, 0]
     first = [c[0] for c in combinations] if categorical else [None]
@@ -305,7 +315,7 @@ def _line_figure(rows, metric_columns, x, categorical) -> Figure:
         handles,
         labels,
         loc="outside lower center",
-        ncols=2,
+        ncols=_legend_columns(labels),
         title=_legend_title(categorical),
         frameon=False,
     )
