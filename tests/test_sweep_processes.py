@@ -456,3 +456,22 @@ def test_a_tmpdir_too_long_for_the_worker_server_is_one_line_naming_it(tmp_path)
     assert done.stderr.startswith(f"wam-mic: error: TMPDIR={deep}: too long a path"), done.stderr
     assert "AF_UNIX path too long" in done.stderr
     assert left == []
+
+
+def test_a_sweep_from_a_script_on_standard_input_is_refused_before_anything_starts(tmp_path):
+    """``python - <<EOF``: the workers would each import ``<stdin>``, no file, and die with a
+    traceback; the sweep says so in one line and writes nothing."""
+    sweep = write_sweep(tmp_path, SIX)
+    out = tmp_path / "out"
+    script = (
+        "from wam_mic.sweeps import execute, load_sweep, resolve\n"
+        f"sweep = load_sweep({str(sweep)!r})\n"
+        f"execute(sweep, resolve(sweep, {str(out)!r} + '/runs'), {str(out)!r}, workers=2)\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-"], input=script, capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 1
+    assert "InputError: a local sweep's workers import the main script again" in done.stderr
+    assert done.stderr.count("Traceback") == 1  # the script's own, no worker's
+    assert not out.exists()

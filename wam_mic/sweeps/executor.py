@@ -85,7 +85,7 @@ from wam_mic.storage import (
     write_text,
 )
 from wam_mic.sweeps import table, worker
-from wam_mic.sweeps.pool import run_local
+from wam_mic.sweeps.pool import check_main_importable, run_local
 from wam_mic.sweeps.results import input_changes, read_facts, read_summary
 from wam_mic.sweeps.spec import Sweep, Variant
 from wam_mic.sweeps.worker import Bundle, Outcome, Task, TaskFunction
@@ -584,6 +584,8 @@ def execute(
         StorageError: a write failed (disk full, permission).
     """
     check_backend(backend, workers, address)
+    if backend == "local":
+        check_main_importable()
     out_dir = Path(out_dir)
     with folder_lock(out_dir, "--out"):
         return _execute(

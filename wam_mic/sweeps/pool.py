@@ -30,8 +30,10 @@ from __future__ import annotations
 import collections
 import contextlib
 import multiprocessing
+import os
 import shutil
 import signal
+import sys
 import tempfile
 import time
 from collections.abc import Callable, Generator
@@ -40,7 +42,7 @@ from multiprocessing.connection import Connection, wait
 from multiprocessing.context import ForkServerContext, SpawnContext
 from multiprocessing.process import BaseProcess
 
-from wam_mic.errors import StorageError
+from wam_mic.errors import InputError, StorageError
 from wam_mic.sweeps import worker
 from wam_mic.sweeps.worker import Bundle, Outcome, Task, TaskFunction
 
@@ -108,6 +110,21 @@ def _death(process: BaseProcess) -> str:
         except ValueError:
             return f"killed by signal {-code}"
     return f"exit code {code}"
+
+
+def check_main_importable() -> None:
+    """Raise :class:`InputError` if a worker could not import the main module again, as
+    the pool's start method has each worker do: a script read from standard input
+    (``python - <<EOF``) names ``<stdin>``, no file. Its workers would each die with a
+    traceback before they run anything."""
+    main = sys.modules.get("__main__")
+    path = getattr(main, "__file__", None)
+    if path is not None and getattr(main, "__spec__", None) is None and not os.path.isfile(path):
+        raise InputError(
+            f"a local sweep's workers import the main script again, and {path!r} is no file "
+            "(a script read from standard input): save the script to a file, its sweep under "
+            "`if __name__ == '__main__':`"
+        )
 
 
 def run_local(
