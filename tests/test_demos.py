@@ -225,6 +225,11 @@ def test_demos_record_checks_every_seed_before_recording_any(tmp_path, capsys, r
         "wam-mic: error: --seeds: must be an integer from 0 to 2**63 - 1, got -5\n"
     )
     assert recorded.seeds == [] and not (tmp_path / "d").exists()
+    assert main(["demos", "record", "--out", str(tmp_path / "d"), "--seeds", "3", "4", "3"]) == 2
+    assert capsys.readouterr().err == (
+        "wam-mic: error: --seeds: 3 is given twice; each seed is one file\n"
+    )
+    assert recorded.seeds == [] and not (tmp_path / "d").exists()
     assert main(["demos", "record", "--out", str(tmp_path / "d"), "--seeds", "3", "4"]) == 0
     assert recorded.seeds == [3, 4]
     assert sorted(p.name for p in (tmp_path / "d").iterdir()) == [

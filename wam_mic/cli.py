@@ -393,6 +393,9 @@ def _demos(args) -> int:
         )
     for seed in args.seeds:  # all of them before any is recorded
         check_seed(seed, "--seeds")
+    twice = next((seed for seed in args.seeds if args.seeds.count(seed) > 1), None)
+    if twice is not None:  # its file would be recorded twice, the second over the first
+        raise InputError(f"--seeds: {twice} is given twice; each seed is one file")
     out_dir = args.out
     _check_parents(out_dir, "--out")
     if out_dir.exists() and not out_dir.is_dir():
