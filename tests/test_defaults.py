@@ -94,7 +94,10 @@ def test_the_scenario_tables_are_the_library_classes():
             r"sensor.outliers\[0\].time: must be >= 0 s, got -1.0",
         ),
         ("[safety]\ngain_filter_tau = -1.0", "safety.gain_filter_tau: must be >= 0 s"),
-        ("[safety]\ntank_initial = 1.0", "safety.tank_capacity: need tank_capacity > 0"),
+        (
+            "[safety]\ntank_initial = 1.0",
+            r"safety.tank_initial: must be in \[0, tank_capacity = 0.05\] J/kg, got 1.0",
+        ),
         ("[[perturbations]]\nstart = -1.0", r"perturbations\[0\].start: must be >= 0 s"),
         ("[policy]\nnoise_variance = 0.0", "policy.noise_variance: must be > 0"),
         ("[human]\ndamping = -1.0", "human.damping: must be a finite number >= 0"),

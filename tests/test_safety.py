@@ -138,3 +138,49 @@ def test_measure_is_only_for_a_fresh_shaper_that_only_measures():
         GainShaper(SafetyConfig(gain_filter_tau=0.02), DT, 10).measure(x, x_des, K_P)
     with pytest.raises(InputError, match="shapes"):
         GainShaper(SafetyConfig(), DT, 11).measure(x, x_des, K_P)
+
+
+def _spring(k: float) -> ImpedanceCommand:
+    return ImpedanceCommand(
+        x_des=np.zeros(3), xd_des=np.zeros(3), K_P=k * np.eye(3), K_V=2 * np.sqrt(k) * np.eye(3)
+    )
+
+
+@pytest.mark.parametrize("bad", ["x", "x_des"])
+def test_a_tick_without_a_finite_state_neither_fills_the_tank_nor_lets_a_rise_through(bad):
+    """min(capacity, level - NaN) is the capacity: an empty tank once refilled on a NaN
+    position, and the next stiffness rise (1 -> 201 N/m at 10 cm: 1 J/kg) went through."""
+    shaper = GainShaper(
+        SafetyConfig(energy_tank=True, tank_capacity=1.0, tank_initial=0.0), 1e-3, 4
+    )
+    x, xd = np.array([0.1, 0.0, 0.0]), np.zeros(3)
+    shaper(_spring(1.0), x, xd)
+    nan = np.array([np.nan, 0.0, 0.0])
+    broken = _spring(201.0)
+    if bad == "x_des":
+        broken = ImpedanceCommand(nan, broken.xd_des, broken.K_P, broken.K_V)
+    held = shaper(broken, nan if bad == "x" else x, xd)
+    np.testing.assert_array_equal(held.K_P, np.eye(3))  # the gains as they were
+    assert shaper.level == 0.0 and shaper.tank[1] == 0.0
+    after = shaper(_spring(201.0), x, xd)
+    np.testing.assert_allclose(after.K_P, np.eye(3))  # the empty tank holds the rise
+    assert shaper.level == 0.0
+
+
+@pytest.mark.parametrize(
+    ("make", "says"),
+    [
+        (lambda: GainShaper(SafetyConfig(), 0.0, 3), "dt: must be a finite number of seconds > 0"),
+        (lambda: GainShaper(SafetyConfig(), -1e-3, 3), "dt: must be a finite number"),
+        (lambda: GainShaper(SafetyConfig(), float("nan"), 3), "dt: must be a finite number"),
+        (lambda: GainShaper(SafetyConfig(), 1e-3, -1), "n_ticks: must be an integer >= 0"),
+        (lambda: SafetyConfig(energy_tank="no"), "energy_tank: must be true or false, got 'no'"),
+        (lambda: SafetyConfig(gain_filter_tau="0.1"), "gain_filter_tau: must be a number"),
+        (lambda: SafetyConfig(tank_initial=-1.0), "tank_initial: must be in [0, tank_capacity"),
+        (lambda: SafetyConfig(tank_capacity=0.0), "tank_capacity: must be > 0 J/kg, got 0.0"),
+    ],
+)
+def test_bad_settings_are_one_line_naming_the_field(make, says):
+    with pytest.raises(InputError) as error:
+        make()
+    assert str(error.value).startswith(says) and "\n" not in str(error.value)

@@ -32,12 +32,18 @@ level; the totals go into the run's summary.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
 
 from wam_mic.errors import InputError
 from wam_mic.policy.command import ImpedanceCommand
+
+
+def _real(value) -> bool:
+    """Whether ``value`` is a real number (a bool is not one here)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
 
 
 @dataclass(frozen=True)
@@ -56,12 +62,20 @@ class SafetyConfig:
     def __post_init__(self) -> None:
         """Raise :class:`~wam_mic.errors.InputError` naming the field unless
         ``gain_filter_tau >= 0`` and ``0 <= tank_initial <= tank_capacity``, ``tank_capacity
-        > 0``."""
+        > 0``, each of its type (``energy_tank`` a bool: the string ``"no"`` is true)."""
+        if not isinstance(self.energy_tank, bool | np.bool_):
+            raise InputError(f"energy_tank: must be true or false, got {self.energy_tank!r}")
+        for name in ("gain_filter_tau", "tank_capacity", "tank_initial"):
+            if not _real(getattr(self, name)):
+                raise InputError(f"{name}: must be a number, got {getattr(self, name)!r}")
         if not self.gain_filter_tau >= 0:
             raise InputError(f"gain_filter_tau: must be >= 0 s, got {self.gain_filter_tau}")
-        if not (self.tank_capacity > 0 and 0 <= self.tank_initial <= self.tank_capacity):
+        if not self.tank_capacity > 0:
+            raise InputError(f"tank_capacity: must be > 0 J/kg, got {self.tank_capacity}")
+        if not 0 <= self.tank_initial <= self.tank_capacity:
             raise InputError(
-                "tank_capacity: need tank_capacity > 0 and 0 <= tank_initial <= tank_capacity"
+                f"tank_initial: must be in [0, tank_capacity = {self.tank_capacity:g}] J/kg, "
+                f"got {self.tank_initial}"
             )
 
 
@@ -75,6 +89,10 @@ class GainShaper:
     """
 
     def __init__(self, config: SafetyConfig, dt: float, n_ticks: int) -> None:
+        if not (_real(dt) and math.isfinite(dt) and dt > 0):
+            raise InputError(f"dt: must be a finite number of seconds > 0, got {dt!r}")
+        if isinstance(n_ticks, bool) or not isinstance(n_ticks, int) or n_ticks < 0:
+            raise InputError(f"n_ticks: must be an integer >= 0, got {n_ticks!r}")
         self.config = config
         self.dt = float(dt)
         tau = config.gain_filter_tau
@@ -124,10 +142,15 @@ class GainShaper:
         ed = xd - command.xd_des
         dK = K_P - self._K_P
         injected = _injected(x - command.x_des, dK)  # [J/kg] over this tick
+        refill = self.dt * float(ed @ self._K_V @ ed)
+        if not (math.isfinite(injected) and math.isfinite(refill)):
+            # No energy to account (a state or a command not finite): the gains stay as they
+            # were and the tank as it is; min(capacity, level - nan) would fill it.
+            if self.config.energy_tank:
+                self.tank[n] = self.level
+            return self._with(command)
         if self.config.energy_tank:
-            self.level = min(
-                self.config.tank_capacity, self.level + self.dt * float(ed @ self._K_V @ ed)
-            )
+            self.level = min(self.config.tank_capacity, self.level + refill)
             if injected > self.level:
                 scale = max(self.level, 0.0) / injected
                 K_P = self._K_P + scale * dK
