@@ -119,6 +119,7 @@ def test_duplicated_inputs_still_fit():
         (np.zeros((5, 3)), np.array([[np.inf, 0]] * 5), "Y"),
         (np.zeros((5, 3)), np.zeros((4, 2)), "lengths differ"),
         (np.zeros((1, 3)), np.zeros((1, 2)), "at least 2"),
+        (np.zeros((0, 3)), np.zeros((0, 6)), "X: need at least 2 samples, got 0"),  # no reshape
         (np.zeros(5), np.zeros((5, 2)), "X"),
     ],
 )

@@ -173,11 +173,11 @@ class GaussianProcess:
         X = finite_array(X, "X", ndim=2)
         Y = finite_array(Y, "Y", ndim=(1, 2))
         self._single_output = Y.ndim == 1
-        Y = Y.reshape(len(Y), -1)
         if X.shape[0] != Y.shape[0]:
             raise InputError(f"X, Y: lengths differ ({X.shape[0]} inputs, {Y.shape[0]} outputs)")
-        if X.shape[0] < 2:
+        if X.shape[0] < 2:  # before the reshape, which cannot infer a width from no rows
             raise InputError(f"X: need at least 2 samples, got {X.shape[0]}")
+        Y = Y.reshape(len(Y), -1)
         if isinstance(self.mean, np.ndarray):
             if self.mean.shape != (Y.shape[1],):
                 raise InputError(f"mean: expected shape ({Y.shape[1]},), got {self.mean.shape}")
