@@ -87,6 +87,8 @@ def test_vectorised_closed_form_equals_scalar_solutions():
         (np.eye(6) + np.triu(np.ones((6, 6)), 1), np.eye(3), NotSPDError, "Q: not symmetric"),
         (np.eye(5), np.eye(3), InputError, r"Q: expected shape \(6, 6\)"),
         (np.eye(6), np.full((3, 3), np.nan), InputError, "R: contains"),
+        # finite, valid penalties whose gains pass float64: an error, not inf
+        (1e200 * np.eye(6), 1e-200 * np.eye(3), InputError, "the gains overflow float64"),
     ],
 )
 def test_bad_penalties_are_errors_not_nan(Q, R, error, match):
@@ -97,6 +99,8 @@ def test_bad_penalties_are_errors_not_nan(Q, R, error, match):
 def test_diagonal_closed_form_rejects_non_positive_penalties():
     with pytest.raises(NotSPDError, match="r: every diagonal"):
         lqr_gains_diagonal(np.ones(3), np.ones(3), np.array([1.0, 0.0, 1.0]))
+    with pytest.raises(InputError, match="the gains overflow float64"):
+        lqr_gains_diagonal(np.full(3, 1e300), np.full(3, 1e300), np.full(3, 1e-300))
 
 
 @pytest.mark.parametrize("seed", range(20))

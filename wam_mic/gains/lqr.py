@@ -69,6 +69,11 @@ def lqr_gains_diagonal(
 
     Returns:
         ``(k_P, k_V)``: the diagonals of ``K_P`` and ``K_V``, each of the broadcast shape (..., 3).
+
+    Raises:
+        NotSPDError: with ``validate``, a penalty that is not > 0.
+        InputError: with ``validate``, a penalty that is not finite, or gains that overflow
+            float64.
     """
     if not validate:
         k_P = np.sqrt(np.divide(q_pos, r))
@@ -81,8 +86,14 @@ def lqr_gains_diagonal(
             raise NotSPDError(
                 f"{name}: every diagonal penalty must be > 0 (got min {value.min():.3g})"
             )
-    k_P = np.sqrt(q_pos / r)
-    k_V = np.sqrt(q_vel / r + 2.0 * k_P)
+    with np.errstate(over="ignore"):
+        k_P = np.sqrt(q_pos / r)
+        k_V = np.sqrt(q_vel / r + 2.0 * k_P)
+    if not (np.all(np.isfinite(k_P)) and np.all(np.isfinite(k_V))):
+        raise InputError(
+            "q_pos, q_vel, r: the gains overflow float64 (the penalties' ratio q / r passes "
+            f"{np.finfo(float).max:.3g})"
+        )
     return k_P, k_V
 
 
@@ -100,8 +111,8 @@ def solve_lqr(Q: ArrayLike, R: ArrayLike) -> LQRSolution:
 
     Raises:
         NotSPDError: ``Q`` or ``R`` is not symmetric positive definite.
-        InputError: no stabilising solution is found in float64, or it does not stabilise
-            the closed loop (a failed solve).
+        InputError: no stabilising solution is found in float64, it does not stabilise
+            the closed loop (a failed solve), or the gains overflow float64.
     """
     Q = spd_matrix(Q, "Q", N_STATE)
     R = spd_matrix(R, "R", N_DOF)
