@@ -475,3 +475,32 @@ def test_a_sweep_from_a_script_on_standard_input_is_refused_before_anything_star
     assert "InputError: a local sweep's workers import the main script again" in done.stderr
     assert done.stderr.count("Traceback") == 1  # the script's own, no worker's
     assert not out.exists()
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")  # the point
+def test_a_sigterm_swallowed_in_a_finaliser_still_stops_the_worker(monkeypatch):
+    """The handler's SystemExit raised inside a ``__del__`` (a zip file's, in np.load) is
+    ignored by Python; the worker then sent its outcome into a closed pipe, and its traceback
+    reached the terminal beside the sweep's one line."""
+    import multiprocessing
+    from types import SimpleNamespace
+
+    from wam_mic.sweeps import worker as pool_worker
+
+    class Finaliser:
+        def __del__(self):
+            pool_worker._exit_on_sigterm(signal.SIGTERM, None)  # as if the signal came here
+
+    def task_function(task, bundle):
+        Finaliser()  # collected at once: its SystemExit is printed and ignored
+        return pool_worker.Outcome(task.hash, "ok", 0.0, {}, None)
+
+    monkeypatch.setattr(pool_worker, "_terminating", False)
+    monkeypatch.setattr(pool_worker, "initialise", lambda: None)
+    driver, end = multiprocessing.Pipe()
+    driver.send((SimpleNamespace(hash="h"), {}))
+    with pytest.raises(SystemExit) as stopped:
+        pool_worker.serve(end, task_function)
+    assert stopped.value.code == 143
+    assert driver.recv() == os.getpid()  # the task was taken,
+    assert not driver.poll(0.1)  # and no outcome sent

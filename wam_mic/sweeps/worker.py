@@ -117,7 +117,14 @@ def initialise(ignore_sigint: bool = True) -> None:
         _limited = True
 
 
+_terminating = False
+"""Set by SIGTERM: the SystemExit it raises can be swallowed where Python ignores
+exceptions (a ``__del__``, such as a zip file's), so :func:`serve` checks this too."""
+
+
 def _exit_on_sigterm(signum, frame) -> None:
+    global _terminating
+    _terminating = True
     raise SystemExit(128 + signal.SIGTERM)
 
 
@@ -147,16 +154,21 @@ def serve(
         if message is None:
             return
         task, bundle = message
-        connection.send(os.getpid())
         try:
-            outcome = function(task, bundle)
-        except Exception as exc:  # a task function other than run_task, which catches all
-            outcome = Outcome(task.hash, "error", 0.0, None, _one_line(exc))
-        try:
-            connection.send(outcome)
-        except (pickle.PicklingError, TypeError, AttributeError) as exc:  # nothing was sent
-            message = f"its outcome could not be sent to the driver: {_one_line(exc)}"
-            connection.send(Outcome(task.hash, "error", outcome.elapsed_s, None, message))
+            connection.send(os.getpid())
+            try:
+                outcome = function(task, bundle)
+            except Exception as exc:  # a task function other than run_task, which catches all
+                outcome = Outcome(task.hash, "error", 0.0, None, _one_line(exc))
+            if _terminating:  # its SystemExit was swallowed on the way: stop, as asked
+                raise SystemExit(128 + signal.SIGTERM)
+            try:
+                connection.send(outcome)
+            except (pickle.PicklingError, TypeError, AttributeError) as exc:  # nothing sent
+                message = f"its outcome could not be sent to the driver: {_one_line(exc)}"
+                connection.send(Outcome(task.hash, "error", outcome.elapsed_s, None, message))
+        except (BrokenPipeError, ConnectionResetError):
+            return  # the driver is gone (stopped): nobody to tell
 
 
 def _one_line(exc: BaseException) -> str:
