@@ -506,7 +506,7 @@ def _robot(args) -> int:
     out = args.out
     if out.suffix != ".xml":
         raise InputError(f"{out}: OUT.xml must end in .xml")
-    _check_parents(out, "OUT.xml")  # not under a file: "file exists", exit 1, before
+    _check_parents(out, "OUT.xml")  # its folder may not be a file
     if out.is_dir():
         raise InputError(f"{out}: is a folder; OUT.xml names the file to write")
     if out.exists() and not args.force:
