@@ -1,5 +1,7 @@
 """The demonstration format, its loader's errors, and the seeded synthetic demonstration."""
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -29,6 +31,15 @@ def test_csv_import(tmp_path):
     np.savetxt(path, table, delimiter=",", header=",".join(CSV_COLUMNS), comments="")
     loaded = load_demonstration(path)
     np.testing.assert_allclose(loaded.x, demo.x, rtol=1e-15, atol=1e-17)
+
+
+def test_a_csv_of_a_header_alone_says_it_has_no_sample(tmp_path):
+    path = tmp_path / "empty.csv"
+    path.write_text(",".join(CSV_COLUMNS) + "\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # not NumPy's "input contained no data" first
+        with pytest.raises(InputError, match=r"empty\.csv: no sample after the header; a "):
+            load_demonstration(path)
 
 
 def test_a_bundled_demonstration_loads_by_name_from_any_folder(tmp_path, monkeypatch, repo_root):

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 import zipfile
 import zlib
 from dataclasses import dataclass
@@ -320,7 +321,9 @@ def _load_csv(path: Path) -> Demonstration:
             raise InputError(
                 f"{path}: header must be {','.join(CSV_COLUMNS)}, got {line.strip()[:120]!r}"
             )
-        table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, encoding="utf-8")
+        with warnings.catch_warnings():  # no data rows: said below, not as a UserWarning
+            warnings.simplefilter("ignore", UserWarning)
+            table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, encoding="utf-8")
     except UnicodeDecodeError as exc:
         raise InputError(f"{path}: not a UTF-8 text CSV (byte {exc.start}: {exc.reason})") from None
     except ValueError as exc:
@@ -328,6 +331,8 @@ def _load_csv(path: Path) -> Demonstration:
             raise
         reason = " ".join(str(exc).split())[:200]  # one line
         raise InputError(f"{path}: not a numeric CSV table ({reason})") from None
+    if table.size == 0:
+        raise InputError(f"{path}: no sample after the header; a demonstration needs at least 2")
     if table.shape[1] != len(CSV_COLUMNS):
         raise InputError(f"{path}: expected {len(CSV_COLUMNS)} columns, got {table.shape[1]}")
     arrays = dict(time=table[:, 0], hand=table[:, 1:4], x=table[:, 4:7], xd=table[:, 7:10])
