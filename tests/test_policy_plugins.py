@@ -292,6 +292,26 @@ def test_the_gain_check_passes_rounding_and_refuses_what_injects_energy():
     assert problems[5] is not None and "not symmetric" in problems[5]
 
 
+def test_a_single_commands_gain_check_agrees_with_the_eigenvalues():
+    """The per-query check in Python floats (principal minors of the shifted symmetric part)
+    against gain_problems' eigenvalues, on random gains on both sides of the boundary."""
+    from wam_mic.policy.plugin import _plain_impedance_gain, gain_problems
+
+    rng = np.random.default_rng(5)
+    cases = []
+    for _ in range(300):
+        A = rng.normal(size=(3, 3))
+        cases += [
+            A @ A.T * 10.0 ** rng.uniform(-3, 3),  # positive semidefinite
+            A + A.T,  # symmetric, mostly indefinite
+            A,  # not symmetric
+            np.diag(rng.uniform(0, 100, 3)) * (rng.uniform(size=3) > 0.5),  # singular
+        ]
+    verdicts = [problem is None for problem in gain_problems(np.stack(cases), "K")]
+    assert [_plain_impedance_gain(K) for K in cases] == verdicts
+    assert 0.2 < np.mean(verdicts) < 0.8  # both verdicts are tried
+
+
 def test_a_command_without_variance_or_energy_has_nan_of_their_shapes():
     one = ImpedanceCommand(np.zeros(3), np.zeros(3), np.eye(3), np.eye(3))
     assert one.variance.shape == (6,) and one.energy.shape == (3,)

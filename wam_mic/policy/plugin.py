@@ -57,22 +57,46 @@ own symmetric arithmetic passes, a meaningful asymmetry or negative eigenvalue d
 def gain_problems(K: np.ndarray, name: str) -> list[str | None]:
     """Per row of ``K`` (M, 3, 3), finite, what makes it no impedance gain (``None`` when
     it is one): not symmetric, or a negative eigenvalue, beyond :data:`GAIN_RTOL` of its
-    largest entry. O(M) 3x3 eigenvalue problems."""
-    scale = np.maximum(np.max(np.abs(K), axis=(1, 2)), np.finfo(float).tiny)
-    asymmetry = np.max(np.abs(K - np.swapaxes(K, 1, 2)), axis=(1, 2))
-    lowest = np.linalg.eigvalsh(0.5 * (K + np.swapaxes(K, 1, 2)))[:, 0]
-    problems: list[str | None] = []
-    for a, low, big in zip(asymmetry, lowest, scale, strict=True):
-        if a > GAIN_RTOL * big:
-            problems.append(f"{name} is not symmetric (|{name} - {name}^T| = {a:.3g})")
-        elif low < -GAIN_RTOL * big:
-            problems.append(
-                f"{name} is not positive semidefinite (an eigenvalue of {low:.3g}: it "
+    largest entry. O(M) 3x3 eigenvalue problems, vectorised: a plug-in's every command
+    passes here, once a query at the policy's rate; the messages are made only for rows
+    that fail."""
+    KT = np.swapaxes(K, -1, -2)
+    tolerance = GAIN_RTOL * np.abs(K).max(axis=(-2, -1))
+    asymmetry = np.abs(K - KT).max(axis=(-2, -1))
+    lowest = 0.5 * np.linalg.eigvalsh(K + KT)[:, 0]
+    asymmetric, negative = asymmetry > tolerance, lowest < -tolerance
+    if not (asymmetric.any() or negative.any()):
+        return [None] * len(K)
+    problems: list[str | None] = [None] * len(K)
+    for row in np.flatnonzero(asymmetric | negative).tolist():
+        if asymmetric[row]:
+            problems[row] = f"{name} is not symmetric (|{name} - {name}^T| = {asymmetry[row]:.3g})"
+        else:
+            problems[row] = (
+                f"{name} is not positive semidefinite (an eigenvalue of {lowest[row]:.3g}: it "
                 "pushes away, injecting energy)"
             )
-        else:
-            problems.append(None)
     return problems
+
+
+def _plain_impedance_gain(K: np.ndarray) -> bool:
+    """Whether one finite gain ``K`` (3, 3) passes :func:`gain_problems`, decided in Python
+    floats: a single query's check, at the policy's rate, then costs a few microseconds, not
+    the batched eigenvalue problem's tens. Symmetric within :data:`GAIN_RTOL` of its largest
+    entry, and ``sym(K) + GAIN_RTOL max|K| I`` with every principal minor >= 0 (a symmetric
+    matrix is positive semidefinite exactly then), which is ``lambda_min >= -tolerance``. A
+    ``False`` goes to :func:`gain_problems` for its verdict and its message."""
+    (a, b, c), (d, e, f), (g, h, i) = K.tolist()
+    tolerance = GAIN_RTOL * max(
+        abs(a), abs(b), abs(c), abs(d), abs(e), abs(f), abs(g), abs(h), abs(i)
+    )
+    if abs(b - d) > tolerance or abs(c - g) > tolerance or abs(f - h) > tolerance:
+        return False
+    b, c, f = 0.5 * (b + d), 0.5 * (c + g), 0.5 * (f + h)
+    a, e, i = a + tolerance, e + tolerance, i + tolerance
+    minors = (a, e, i, a * e - b * b, a * i - c * c, e * i - f * f)
+    determinant = a * (e * i - f * f) - b * (b * i - f * c) + c * (b * f - e * c)
+    return min(minors) >= 0.0 and determinant >= 0.0
 
 
 def _one_line(exc: BaseException) -> str:
@@ -350,6 +374,8 @@ def _checked(command: Any, lead: tuple[int, ...], rows: bool = False):
             if not np.all(np.isfinite(fields[name])):
                 return None, f"{name} is not finite"
         for name in GAINS:
+            if _plain_impedance_gain(fields[name]):
+                continue
             problem = gain_problems(fields[name][None], name)[0]
             if problem is not None:
                 return None, problem

@@ -205,9 +205,8 @@ def foreign_file(folder: Path, kind: str) -> str | None:
         return None
     owned = owned_files(folder, kind)
     if owned is None:
-        manifest = read_manifest(folder)
-        if manifest is not None:
-            return f"{MANIFEST} of a {manifest.get('kind')} folder, not a {kind} folder"
+        if read_manifest(folder) is not None:
+            return MANIFEST  # of another kind of folder (:func:`_refuse_foreign` says which)
         others = [name for name in present if name != MANIFEST] or [MANIFEST]
         return next((name for name in others if not _is_ours_by_name(name)), others[0])
     return next((name for name in present if name not in owned), None)
